@@ -125,7 +125,10 @@ def build_models(args: argparse.Namespace) -> dict[str, BaseAlgorithm]:
     if args.advantage:
         models["MRF n=3 advantage"] = MRF("MlpPolicy", RandomTransitionsEnv(3), fusion="advantage", **common())
     if args.shared_trunk:
-        models["MRF n=3 shared"] = MRF("MlpPolicy", RandomTransitionsEnv(3), **common(share_critic_trunk=True))
+        shared_critics = common(share_critic_trunk=True)
+        models["MRF n=3 shared Q"] = MRF("MlpPolicy", RandomTransitionsEnv(3), **shared_critics)
+        shared_all = common(share_critic_trunk=True, share_actor_trunk=True)
+        models["MRF n=3 shared Q+pi"] = MRF("MlpPolicy", RandomTransitionsEnv(3), **shared_all)
     for model in models.values():
         model.set_logger(_silent_logger())
         fill_replay_buffer(model, args.transitions, seed=0)
@@ -148,7 +151,11 @@ def main() -> None:
     parser.add_argument("--transitions", type=int, default=5_000, help="replay transitions to sample from")
     parser.add_argument("--n-shaping", type=int, nargs="+", default=[0, 1, 3, 7])
     parser.add_argument("--advantage", action="store_true", help="also time the advantage fusion with n = 3")
-    parser.add_argument("--shared-trunk", action="store_true", help="also time the shared critic trunk with n = 3")
+    parser.add_argument(
+        "--shared-trunk",
+        action="store_true",
+        help="also time n = 3 with the shared critic trunk, and with both shared trunks",
+    )
     args = parser.parse_args()
     th.set_num_threads(args.threads)
 

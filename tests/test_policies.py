@@ -6,7 +6,7 @@ import torch as th
 from torch import nn
 
 from sb3_mrf import MRF, ShapingRewardWrapper
-from sb3_mrf.mrf.policies import BatchedLinear, ComponentCritics
+from sb3_mrf.mrf.policies import BatchedLinear, ComponentActors, ComponentCritics
 
 N_COMPONENTS, N_CRITICS, BATCH, FEATURES, ACTIONS = 4, 2, 5, 3, 2
 
@@ -35,12 +35,43 @@ def test_critics_read_each_component_at_its_own_action(shared_trunk):
     th.testing.assert_close(critics(features, actions), expected)
 
 
-def test_shared_trunk_has_one_network_per_ensemble_member():
+def test_shared_trunk_is_one_state_torso_with_a_head_per_component_and_member():
+    th.manual_seed(0)
     separate = ComponentCritics(FEATURES, ACTIONS, 1, [8], N_COMPONENTS, N_CRITICS, nn.ReLU)
     shared = ComponentCritics(FEATURES, ACTIONS, 1, [8], N_COMPONENTS, N_CRITICS, nn.ReLU, shared_trunk=True)
-    assert separate.q_net[0].weight.shape[0] == N_COMPONENTS * N_CRITICS
-    assert shared.q_net[0].weight.shape[0] == N_CRITICS
-    assert shared.q_net[-1].weight.shape == (N_CRITICS, 8, N_COMPONENTS)
+    assert separate.q_net[0].weight.shape == (N_COMPONENTS * N_CRITICS, FEATURES + ACTIONS, 8)
+    assert shared.trunk[0].weight.shape == (1, FEATURES, 8)  # one torso, over the state alone
+    assert shared.head_action_weight.shape == (N_COMPONENTS * N_CRITICS, ACTIONS, 32)
+    features, actions = th.randn(BATCH, FEATURES), th.randn(BATCH, ACTIONS)
+    before = shared(features, actions)
+    with th.no_grad():
+        shared.q_net[-1].bias[0].add_(1.0)  # component 0, member 0's head
+    after = shared(features, actions)
+    th.testing.assert_close(after[0, 0], before[0, 0] + 1.0)
+    th.testing.assert_close(after.flatten()[BATCH:], before.flatten()[BATCH:])
+    with th.no_grad():
+        shared.trunk[0].bias.add_(1.0)  # the torso moves every head
+    assert (shared(features, actions) != after).all()
+
+
+@pytest.mark.parametrize("shared_trunk", [False, True])
+def test_frozen_critics_give_the_values_they_give_unfrozen(shared_trunk):
+    critics = ComponentCritics(FEATURES, ACTIONS, 1, [8], N_COMPONENTS, N_CRITICS, nn.ReLU, shared_trunk=shared_trunk)
+    features, actions = th.randn(BATCH, FEATURES), th.randn(N_COMPONENTS, BATCH, ACTIONS)
+    expected_own, expected_shared = critics(features, actions), critics(features, actions[0])
+    with critics.frozen_at(features):
+        th.testing.assert_close(critics(features, actions), expected_own)
+        th.testing.assert_close(critics(features, actions[0]), expected_shared)
+        other = th.randn(BATCH, FEATURES)
+        th.testing.assert_close(critics(other, actions), critics.forward(other.clone(), actions))
+
+
+def test_shared_actor_trunk_is_one_torso_with_a_head_per_component():
+    actors = ComponentActors(FEATURES, ACTIONS, [8], N_COMPONENTS, nn.ReLU, shared_trunk=True)
+    assert actors.trunk[0].weight.shape == (1, FEATURES, 8)
+    assert actors.net[0].weight.shape == (N_COMPONENTS, 8, 2 * ACTIONS)
+    mean, log_std = actors(th.randn(BATCH, FEATURES))
+    assert mean.shape == log_std.shape == (N_COMPONENTS, BATCH, ACTIONS)
 
 
 @pytest.mark.parametrize("shared_trunk", [False, True])
@@ -61,8 +92,8 @@ def test_discrete_critics_output_every_action_of_every_component(shared_trunk):
     ],
     ids=["box", "discrete", "box-edac"],
 )
-def test_shared_critic_trunk_learns_and_round_trips(make_env, extra, tmp_path):
-    policy_kwargs = dict(net_arch=[32], share_critic_trunk=True, n_critics=3)
+def test_shared_trunks_learn_and_round_trip(make_env, extra, tmp_path):
+    policy_kwargs = dict(net_arch=[32], share_critic_trunk=True, share_actor_trunk=True, n_critics=3)
     model = MRF(
         "MlpPolicy", make_env(), learning_starts=50, batch_size=32, policy_kwargs=policy_kwargs, seed=0, **extra
     )
@@ -70,6 +101,6 @@ def test_shared_critic_trunk_learns_and_round_trips(make_env, extra, tmp_path):
     assert th.isfinite(th.cat([p.flatten() for p in model.policy.parameters()])).all()
     model.save(tmp_path / "model")
     loaded = MRF.load(tmp_path / "model", env=make_env())
-    assert loaded.critic.shared_trunk
+    assert loaded.critic.shared_trunk and loaded.actor.trunk is not None
     obs = loaded.observation_space.sample()
     assert (loaded.predict(obs, deterministic=True)[0] == model.predict(obs, deterministic=True)[0]).all()

@@ -642,16 +642,17 @@ class MRF(OffPolicyAlgorithm):
 
             # 2-4. Auxiliary policies, lambda calculator and target policy; the critics are constants.
             self.critic.requires_grad_(False)
-            soft_values, expected_log_prob, outputs = self._soft_state_values(features, self.critic, ent_coef)
-            policy_loss = self._auxiliary_policy_loss(soft_values)
-            losses["actor_loss"].append(policy_loss.item())
-            if self.n_auxiliary > 0:
-                bound, regulariser, step_diagnostics = self._target_policy_loss(features, outputs, ent_coef)
-                policy_loss = policy_loss + bound + self.reg_coef * regulariser
-                losses["distillation_loss"].append(bound.item())
-                losses["similarity_loss"].append(regulariser.item())
-                for key, value in step_diagnostics.items():
-                    diagnostics[key].append(value.cpu().numpy())
+            with self.critic.frozen_at(features):
+                soft_values, expected_log_prob, outputs = self._soft_state_values(features, self.critic, ent_coef)
+                policy_loss = self._auxiliary_policy_loss(soft_values)
+                losses["actor_loss"].append(policy_loss.item())
+                if self.n_auxiliary > 0:
+                    bound, regulariser, step_diagnostics = self._target_policy_loss(features, outputs, ent_coef)
+                    policy_loss = policy_loss + bound + self.reg_coef * regulariser
+                    losses["distillation_loss"].append(bound.item())
+                    losses["similarity_loss"].append(regulariser.item())
+                    for key, value in step_diagnostics.items():
+                        diagnostics[key].append(value.cpu().numpy())
             self.actor.optimizer.zero_grad()
             if self.lambda_net is not None:
                 self.lambda_net.optimizer.zero_grad()

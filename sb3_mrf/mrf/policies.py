@@ -54,14 +54,15 @@ class BatchedLinear(nn.Module):
 
 
 def batched_mlp(
-    input_dim: int, output_dim: int, net_arch: list[int], n_members: int, activation_fn: type[nn.Module]
+    input_dim: int, output_dim: int | None, net_arch: list[int], n_members: int, activation_fn: type[nn.Module]
 ) -> nn.Sequential:
-    """SB3's ``create_mlp`` with every layer stacked ``n_members`` times."""
+    """SB3's ``create_mlp`` with every layer stacked ``n_members`` times (``output_dim=None``: hidden layers only)."""
     sizes = [input_dim, *net_arch]
     layers: list[nn.Module] = []
     for layer_in, layer_out in itertools.pairwise(sizes):
         layers += [BatchedLinear(layer_in, layer_out, n_members), activation_fn()]
-    layers.append(BatchedLinear(sizes[-1], output_dim, n_members))
+    if output_dim is not None:
+        layers.append(BatchedLinear(sizes[-1], output_dim, n_members))
     return nn.Sequential(*layers)
 
 
@@ -69,19 +70,22 @@ class ComponentCritics(nn.Module):
     """
     ``Q_{c,k}(s, a)`` for every component ``c`` and ensemble member ``k``.
 
-    By default every ``(c, k)`` is a network of its own. With ``shared_trunk``, each ensemble member ``k``
-    is one network whose hidden layers all components share, with one output head per component (as in the
-    Hybrid Reward Architecture): values at one action shared by all components (the replay action,
-    ``pi_o``'s action, every Discrete action) then take one pass of the trunk instead of ``C``.
+    By default every ``(c, k)`` is a network of its own. With ``shared_trunk`` (the Hybrid Reward
+    Architecture's shape), one torso ``h`` over the state alone serves every component and member, and
+    every ``(c, k)`` has a small head of its own, one hidden layer over ``[h(s), a]``:
+    ``Q_{c,k}(s, a) = w_{c,k} . act(h(s) U_{c,k} + a W_{c,k} + b_{c,k}) + v_{c,k}``. The torso and the state
+    part ``h(s) U`` are one matmul each for all heads, so the torso costs what one SAC critic does and a
+    value at another action costs only the heads' action part.
 
     :param features_dim: size of the flattened observation
     :param action_dim: size of the action input (Box), or 0 for critics ``Q(s, .)`` of Discrete actions
     :param n_outputs: 1 (Box), or the number of actions (Discrete)
-    :param net_arch: hidden layer sizes of each member
+    :param net_arch: hidden layer sizes of each member (of each torso, with ``shared_trunk``)
     :param n_components: ``C = m + 1``
     :param n_critics: ``K``, members per component
     :param activation_fn: activation between hidden layers
-    :param shared_trunk: one trunk per ensemble member for all components, with a head per component
+    :param shared_trunk: one state torso for all components and members, with a head for each
+    :param head_dim: hidden size of each head, with ``shared_trunk``
     """
 
     def __init__(
@@ -94,17 +98,27 @@ class ComponentCritics(nn.Module):
         n_critics: int,
         activation_fn: type[nn.Module],
         shared_trunk: bool = False,
+        head_dim: int = 32,
     ):
         super().__init__()
         self.n_components, self.n_critics, self.shared_trunk = n_components, n_critics, shared_trunk
-        if shared_trunk:
-            self.q_net = batched_mlp(
-                features_dim + action_dim, n_components * n_outputs, net_arch, n_critics, activation_fn
-            )
-        else:
-            self.q_net = batched_mlp(
-                features_dim + action_dim, n_outputs, net_arch, n_components * n_critics, activation_fn
-            )
+        n_members = n_components * n_critics
+        self._frozen_states = None
+        if not shared_trunk:
+            self.q_net = batched_mlp(features_dim + action_dim, n_outputs, net_arch, n_members, activation_fn)
+            return
+        if not net_arch:
+            raise ValueError("A shared critic trunk needs at least one hidden layer: give a non-empty net_arch.")
+        self.trunk = batched_mlp(features_dim, None, net_arch, 1, activation_fn)
+        # Each head's hidden layer reads [h(s), a], in a state part (column block c * K + k of one matrix:
+        # one matmul for all heads) and an action part; initialised as nn.Linear over that input.
+        bound = 1.0 / math.sqrt(net_arch[-1] + action_dim)
+        self.head_state_weight = nn.Parameter(th.empty(1, net_arch[-1], n_members * head_dim).uniform_(-bound, bound))
+        self.head_action_weight = nn.Parameter(th.empty(n_members, action_dim, head_dim).uniform_(-bound, bound))
+        self.head_bias = nn.Parameter(th.empty(n_members, 1, head_dim).uniform_(-bound, bound))
+        self.head_activation = activation_fn()
+        self.q_net = nn.Sequential(BatchedLinear(head_dim, n_outputs, n_members))
+        self._frozen_states: tuple[th.Tensor, th.Tensor] | None = None  # see `frozen_at`
 
     def forward(self, features: th.Tensor, actions: th.Tensor | None = None) -> th.Tensor:
         """
@@ -113,45 +127,98 @@ class ComponentCritics(nn.Module):
             ``[C, B, A]``, or one per member ``[C, K, B, A]``. Discrete: None
         :return: Box ``[C, K, B]``; Discrete, every action's value ``[C, K, B, n_actions]``
         """
-        if self.shared_trunk:
-            return self._shared_trunk_forward(features, actions)
         n_comp, n_crit = self.n_components, self.n_critics
         batch_size = features.shape[0]
-        if actions is None:
-            q_values = self.q_net(features.expand(n_comp * n_crit, *features.shape))  # [C * K, B, n_actions]
-            return q_values.view(n_comp, n_crit, batch_size, -1)
-        if actions.dim() == 3:
-            actions = actions.unsqueeze(1)  # [C, 1, B, A]
-        actions = actions.expand(n_comp, n_crit, batch_size, actions.shape[-1])  # [C, K, B, A]
-        inputs = th.cat([features.expand(n_comp, n_crit, *features.shape), actions], dim=-1)  # [C, K, B, F + A]
-        q_values = self.q_net(inputs.reshape(n_comp * n_crit, batch_size, -1))  # [C * K, B, 1]
-        return q_values.view(n_comp, n_crit, batch_size)
+        if actions is not None:
+            if actions.dim() == 3:
+                actions = actions.unsqueeze(1)  # [C, 1, B, A]
+            actions = actions.expand(n_comp, n_crit, batch_size, actions.shape[-1]).reshape(
+                n_comp * n_crit, batch_size, -1
+            )
+        if self.shared_trunk:
+            q_values = self._shared_trunk_forward(features, actions)
+        else:
+            inputs = features.expand(n_comp * n_crit, *features.shape)  # [C * K, B, F]
+            if actions is not None:
+                inputs = th.cat([inputs, actions], dim=-1)  # [C * K, B, F + A]
+            q_values = self.q_net(inputs)
+        q_values = q_values.view(n_comp, n_crit, batch_size, -1)  # [C, K, B, n_outputs]
+        return q_values if actions is None else q_values.squeeze(-1)
+
+    @contextmanager
+    def frozen_at(self, features: th.Tensor) -> Iterator[None]:
+        """
+        Within the block the parameters must not change, and the shared trunk's state part at ``features``
+        (the same tensor object) is computed once for every action it is asked about.
+        """
+        self._frozen_states = (features, self._state_part(features)) if self.shared_trunk else None
+        try:
+            yield
+        finally:
+            self._frozen_states = None
+
+    def _state_part(self, features: th.Tensor) -> th.Tensor:
+        """``h(s) U_{c,k} + b_{c,k}`` for every head: ``[B, F]`` -> ``[C * K, B, D]``."""
+        torso = self.trunk(features.unsqueeze(0))  # [1, B, H]
+        state_part = th.bmm(torso, self.head_state_weight).view(features.shape[0], self.head_bias.shape[0], -1)
+        return state_part.transpose(0, 1) + self.head_bias
 
     def _shared_trunk_forward(self, features: th.Tensor, actions: th.Tensor | None) -> th.Tensor:
-        """``forward`` with one trunk per member: shared inputs pass once, per-component ones read their own head."""
-        n_comp, n_crit = self.n_components, self.n_critics
-        batch_size = features.shape[0]
-        if actions is None:
-            q_values = self.q_net(features.expand(n_crit, *features.shape))  # [K, B, C * n_actions]
-            return q_values.view(n_crit, batch_size, n_comp, -1).permute(2, 0, 1, 3)  # [C, K, B, n_actions]
-        if actions.dim() == 2:
-            inputs = th.cat([features, actions], dim=-1)  # [B, F + A]
-            return self.q_net(inputs.expand(n_crit, *inputs.shape)).permute(2, 0, 1)  # [K, B, C] -> [C, K, B]
-        if actions.dim() == 3:
-            actions = actions.unsqueeze(1)  # [C, 1, B, A]
-        actions = actions.expand(n_comp, n_crit, batch_size, actions.shape[-1])  # [C, K, B, A]
-        inputs = th.cat([features.expand(n_comp, n_crit, *features.shape), actions], dim=-1)  # [C, K, B, F + A]
-        # Member k's trunk takes every component's rows; row block c reads head c.
-        rows = inputs.transpose(0, 1).reshape(n_crit, n_comp * batch_size, -1)  # [K, C * B, F + A]
-        q_values = self.q_net(rows).view(n_crit, n_comp, batch_size, n_comp)  # [K, C rows, B, C heads]
-        return q_values.diagonal(dim1=1, dim2=3).permute(2, 0, 1)  # [K, B, C] -> [C, K, B]
+        """Every ``(c, k)``'s head on the torso: ``[B, F]``, ``[C * K, B, A]`` -> ``[C * K, B, outputs]``."""
+        if self._frozen_states is not None and self._frozen_states[0] is features:
+            pre_activation = self._frozen_states[1]
+        else:
+            pre_activation = self._state_part(features)
+        if actions is not None:
+            pre_activation = th.baddbmm(pre_activation, actions, self.head_action_weight)
+        return self.q_net(self.head_activation(pre_activation))
 
     def min_q(self, features: th.Tensor, actions: th.Tensor | None = None) -> th.Tensor:
         """Clipped double-Q: the minimum over each component's ensemble, ``[C, B]`` (Discrete ``[C, B, n_actions]``)."""
         return self(features, actions).min(dim=1).values
 
 
-class ComponentActors(nn.Module):
+class ComponentPolicyNetworks(nn.Module):
+    """
+    One MLP per component from the state, ``[B, F] -> [C, B, output_dim]``.
+
+    With ``shared_trunk`` the hidden layers are one torso for all components and each component has
+    a linear head of its own (the Hybrid Reward Architecture's shape), so the torso costs what one
+    SAC actor does.
+
+    :param features_dim: size of the flattened observation
+    :param output_dim: outputs of each component
+    :param net_arch: hidden layer sizes
+    :param n_components: ``C = m + 1``
+    :param activation_fn: activation between hidden layers
+    :param shared_trunk: one torso for all components, with a head per component
+    """
+
+    def __init__(
+        self,
+        features_dim: int,
+        output_dim: int,
+        net_arch: list[int],
+        n_components: int,
+        activation_fn: type[nn.Module],
+        shared_trunk: bool = False,
+    ):
+        super().__init__()
+        self.n_components = n_components
+        if shared_trunk:
+            self.trunk = batched_mlp(features_dim, None, net_arch, 1, activation_fn)
+            trunk_dim = net_arch[-1] if net_arch else features_dim
+            self.net = batched_mlp(trunk_dim, output_dim, [], n_components, activation_fn)
+        else:
+            self.trunk = None
+            self.net = batched_mlp(features_dim, output_dim, net_arch, n_components, activation_fn)
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        hidden = features.unsqueeze(0) if self.trunk is None else self.trunk(features.unsqueeze(0))  # [1, B, H]
+        return self.net(hidden.expand(self.n_components, -1, -1))  # [C, B, output_dim]
+
+
+class ComponentActors(ComponentPolicyNetworks):
     """
     ``pi_c(.|s)`` for every component: tanh-squashed diagonal Gaussians, as in SB3's SAC.
 
@@ -160,26 +227,31 @@ class ComponentActors(nn.Module):
     :param net_arch: hidden layer sizes of each policy
     :param n_components: ``C = m + 1``
     :param activation_fn: activation between hidden layers
+    :param shared_trunk: one torso for all components' policies, with a head per component
     """
 
     def __init__(
-        self, features_dim: int, action_dim: int, net_arch: list[int], n_components: int, activation_fn: type[nn.Module]
+        self,
+        features_dim: int,
+        action_dim: int,
+        net_arch: list[int],
+        n_components: int,
+        activation_fn: type[nn.Module],
+        shared_trunk: bool = False,
     ):
-        super().__init__()
-        self.n_components, self.action_dim = n_components, action_dim
-        self.net = batched_mlp(features_dim, 2 * action_dim, net_arch, n_components, activation_fn)
+        super().__init__(features_dim, 2 * action_dim, net_arch, n_components, activation_fn, shared_trunk)
+        self.action_dim = action_dim
 
     def forward(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """
         :param features: ``[B, F]``
         :return: pre-tanh mean and log std, each ``[C, B, A]``
         """
-        out = self.net(features.expand(self.n_components, *features.shape))  # [C, B, 2A]
-        mean, log_std = out.split(self.action_dim, dim=-1)
+        mean, log_std = super().forward(features).split(self.action_dim, dim=-1)
         return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
 
-class ComponentCategoricalActors(nn.Module):
+class ComponentCategoricalActors(ComponentPolicyNetworks):
     """
     ``pi_c(.|s)`` for every component, categorical over Discrete actions (SAC-Discrete).
 
@@ -188,18 +260,12 @@ class ComponentCategoricalActors(nn.Module):
     :param net_arch: hidden layer sizes of each policy
     :param n_components: ``C = m + 1``
     :param activation_fn: activation between hidden layers
+    :param shared_trunk: one torso for all components' policies, with a head per component
     """
-
-    def __init__(
-        self, features_dim: int, n_actions: int, net_arch: list[int], n_components: int, activation_fn: type[nn.Module]
-    ):
-        super().__init__()
-        self.n_components = n_components
-        self.net = batched_mlp(features_dim, n_actions, net_arch, n_components, activation_fn)
 
     def forward(self, features: th.Tensor) -> th.Tensor:
         """``[B, F]`` -> log-probabilities of every action ``[C, B, n_actions]``."""
-        return th.log_softmax(self.net(features.expand(self.n_components, *features.shape)), dim=-1)
+        return th.log_softmax(super().forward(features), dim=-1)
 
 
 def squashed_gaussian_log_prob(pre_tanh: th.Tensor, mean: th.Tensor, log_std: th.Tensor) -> th.Tensor:
@@ -269,9 +335,11 @@ class MRFPolicy(BasePolicy):
     :param lambda_net_arch: hidden sizes of the lambda calculator (default: those of the policies)
     :param activation_fn: activation function
     :param n_critics: ``K``, critics per component (2 is clipped double-Q; more for the EDAC option)
-    :param share_critic_trunk: each of the ``K`` critics is one trunk shared by all components, with a head
-        per component (Hybrid Reward Architecture), instead of one network per component: cheaper, less
-        independent
+    :param share_critic_trunk: each of the ``K`` critics is one state torso shared by all components, with a
+        head per component into which the action joins at the last hidden layer (Hybrid Reward Architecture),
+        instead of one network per component: cheaper, less independent
+    :param share_actor_trunk: the policies' hidden layers are one torso shared by all components, with a
+        linear head per component; the torso then learns from every policy's loss, ``pi_o``'s included
     :param features_extractor_class: features extractor; its output must be flat
     :param features_extractor_kwargs: keyword arguments of the features extractor
     :param normalize_images: whether to divide image observations by 255
@@ -290,6 +358,7 @@ class MRFPolicy(BasePolicy):
         activation_fn: type[nn.Module] = nn.ReLU,
         n_critics: int = 2,
         share_critic_trunk: bool = False,
+        share_actor_trunk: bool = False,
         features_extractor_class: type[BaseFeaturesExtractor] = FlattenExtractor,
         features_extractor_kwargs: dict[str, Any] | None = None,
         normalize_images: bool = True,
@@ -319,6 +388,7 @@ class MRFPolicy(BasePolicy):
         self.n_auxiliary = n_auxiliary
         self.n_critics = n_critics
         self.share_critic_trunk = share_critic_trunk
+        self.share_actor_trunk = share_actor_trunk
         self.n_components = n_auxiliary + 1
         # The component whose policy `predict` acts with: the target policy, but for evaluations.
         self.acting_component = -1
@@ -330,11 +400,13 @@ class MRFPolicy(BasePolicy):
         if self.discrete:
             action_dim, n_outputs = 0, int(action_space.n)
             self.actor = ComponentCategoricalActors(
-                features_dim, n_outputs, actor_arch, self.n_components, activation_fn
+                features_dim, n_outputs, actor_arch, self.n_components, activation_fn, share_actor_trunk
             )
         else:
             action_dim, n_outputs = int(action_space.shape[0]), 1
-            self.actor = ComponentActors(features_dim, action_dim, actor_arch, self.n_components, activation_fn)
+            self.actor = ComponentActors(
+                features_dim, action_dim, actor_arch, self.n_components, activation_fn, share_actor_trunk
+            )
 
         def make_critics() -> ComponentCritics:
             return ComponentCritics(
@@ -378,6 +450,7 @@ class MRFPolicy(BasePolicy):
                 activation_fn=self.activation_fn,
                 n_critics=self.n_critics,
                 share_critic_trunk=self.share_critic_trunk,
+                share_actor_trunk=self.share_actor_trunk,
                 lr_schedule=self._dummy_schedule,  # not needed to load the policy alone
                 optimizer_class=self.optimizer_class,
                 optimizer_kwargs=self.optimizer_kwargs,
