@@ -348,3 +348,36 @@ def test_fusion_is_differentiable_in_free_weights(n_aux: int, shape: tuple[int, 
         (grad,) = th.autograd.grad(getattr(fusion, name).pow(2).sum(), free_weights, retain_graph=True)
         assert th.all(th.isfinite(grad)), name
         assert grad.abs().sum() > 0, name
+
+
+@given(
+    logits=arrays(np.float64, (2, 4), elements=st.floats(-5, 5)),
+    q_values=arrays(np.float64, (4,), elements=st.floats(-10, 10)),
+    alpha=st.floats(0.05, 5.0),
+    kl_coef=st.floats(0.0, 100.0),
+)
+def test_with_one_auxiliary_the_bound_is_sac_on_q_o_plus_the_kl_beyond_the_paper(logits, q_values, alpha, kl_coef):
+    # m = 1, Discrete (exact expectations): lambda = 1 and q_1 = Q_o, so Eq. 8 is
+    # KL(pi_o || pi_1) + E_{pi_o}[log pi_1 - Q_o / alpha] = E_{pi_o}[log pi_o - Q_o / alpha], whatever pi_1 is;
+    # kl_coef adds (kl_coef - 1) KL(pi_o || pi_1) to that.
+    log_probs = th.log_softmax(th.tensor(logits), dim=-1)  # [pi_o, pi_1]
+    pi_o, log_pi_o, log_pi_1 = log_probs[0].exp(), log_probs[0], log_probs[1]
+    kl = (pi_o * (log_pi_o - log_pi_1)).sum()
+    q = th.tensor(q_values)
+    fusion = Fusion(
+        weights=th.ones(1, 1, 4, dtype=th.float64),
+        confidences=th.ones(1, 1, 4, dtype=th.float64),
+        log_confidences=th.zeros(1, 1, 4, dtype=th.float64),
+        scaled_values=q.view(1, 1, 4),
+    )
+    bound = distillation_bound(
+        th.ones(1, 1, dtype=th.float64),
+        kl.view(1, 1),
+        fusion,
+        log_pi_1.view(1, 1, 4),
+        th.tensor([alpha], dtype=th.float64),
+        action_weights=pi_o.view(1, 4),
+        kl_coef=kl_coef,
+    )
+    sac_objective = (pi_o * (log_pi_o - q / alpha)).sum()
+    assert bound.item() == pytest.approx((sac_objective + (kl_coef - 1) * kl).item(), rel=1e-9, abs=1e-9)

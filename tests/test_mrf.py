@@ -17,6 +17,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_mrf import MRF, MlpPolicy, ShapingInfoError, ShapingRewardWrapper
+from sb3_mrf.mrf.fusion import diagonal_gaussian_kl
 from sb3_mrf.wrappers import SHAPING_INFO_KEY
 
 # Pendulum-v1 observations are (cos theta, sin theta, theta dot).
@@ -115,6 +116,22 @@ class NaNShapingEnv(ToyShapingEnv):
 
 
 # --- learning runs, and logs every loss that applies ---------------------------------------------------
+
+
+def test_a_kl_coef_above_one_makes_pi_o_distil_the_auxiliary_policies_that_lambda_trusts():
+    def lambda_weighted_kl_to_aux(kl_coef: float) -> float:
+        env = make_pendulum(2)
+        model = make_model(env, kl_coef=kl_coef)
+        model.learn(600)
+        obs = observation_batch(env, 256)
+        with th.no_grad():
+            mean, log_std = model.actor(model.policy.features(th.as_tensor(obs)))
+            kl = diagonal_gaussian_kl(mean[-1], log_std[-1], mean[:-1], log_std[:-1])  # [m, B]
+        return float((th.as_tensor(model.lambda_weights(obs)).T * kl).sum(dim=0).mean())
+
+    # Under the paper's bound the KL's pull cancels; measured 0.045 against 0.011 (seeds 1 and 2: 0.025
+    # against 0.012, 0.095 against 0.029).
+    assert lambda_weighted_kl_to_aux(30.0) < 0.5 * lambda_weighted_kl_to_aux(1.0)
 
 
 @pytest.mark.parametrize("original_reward_auxiliary", [False, True])
@@ -475,6 +492,12 @@ def test_n_auxiliary_in_policy_kwargs_raises():
 def test_unknown_fusion_raises():
     with pytest.raises(ValueError, match=re.escape("fusion must be one of ('q', 'advantage'), got 'bogus'")):
         MRF("MlpPolicy", make_pendulum(1), fusion="bogus")
+
+
+@pytest.mark.parametrize("kl_coef", [-1.0, float("nan"), float("inf")])
+def test_a_negative_or_non_finite_kl_coef_raises(kl_coef):
+    with pytest.raises(ValueError, match=re.escape("kl_coef must be a finite number >= 0 (1 is the paper's Eq. 8)")):
+        MRF("MlpPolicy", make_pendulum(2), kl_coef=kl_coef)
 
 
 def test_edac_diversity_with_a_single_critic_raises():

@@ -153,12 +153,18 @@ def distillation_bound(
     aux_log_prob: th.Tensor,
     aux_ent_coef: th.Tensor,
     action_weights: th.Tensor | None = None,
+    kl_coef: float = 1.0,
 ) -> th.Tensor:
     """
     Eq. 8, the target policy's loss, per state (the mean over states is the caller's).
 
     ``sum_i lambda_i(s, a_bar) KL(pi_o || pi_i) + E_{a ~ pi_o} log sum_i lambda_i(s, a) pi_i(a|s) exp(-q_i / alpha_i)``,
     the log-sum taken as a logsumexp over ``i`` of ``log lambda_i + log pi_i(a|s) - q_i / alpha_i``.
+
+    With ``kl_coef = 1`` (the paper's bound) the auxiliary policies' pull on ``pi_o`` through the KL term
+    cancels against their ``log pi_i`` in the mixture: for ``m = 1`` the bound is ``E[log pi_o - q_1 / alpha_1]``
+    whatever ``pi_1`` is. ``kl_coef > 1`` keeps ``kl_coef - 1`` of the KL term, so ``pi_o`` distils its
+    auxiliary policies (an option beyond the paper).
 
     :param kl_confidences: lambda at ``a_bar`` ``[m, B]`` (Discrete: lambda averaged over ``pi_o(a|s)``)
     :param kl_to_aux: ``KL(pi_o(.|s) || pi_i(.|s))`` ``[m, B]``
@@ -167,10 +173,11 @@ def distillation_bound(
     :param aux_log_prob: ``log pi_i(a|s)`` at the same actions, same shape
     :param aux_ent_coef: the auxiliary temperatures ``alpha_i`` ``[m]``
     :param action_weights: Discrete only: ``pi_o(a|s)`` ``[B, n_actions]``, the exact expectation's weights
+    :param kl_coef: weight of the KL term
     :return: ``[B]``
     """
     alpha = aux_ent_coef.view(-1, *([1] * (aux_log_prob.dim() - 1)))  # [m, 1, ...]
-    kl_term = (kl_confidences * kl_to_aux).sum(dim=0)  # [B]
+    kl_term = kl_coef * (kl_confidences * kl_to_aux).sum(dim=0)  # [B]
     log_mixture = th.logsumexp(
         fusion_at_sample.log_confidences + aux_log_prob - fusion_at_sample.scaled_values / alpha, dim=0
     )  # [B] or [B, n_actions]

@@ -136,6 +136,10 @@ class MRF(OffPolicyAlgorithm):
         actions and ``0.5 log |A|`` for Discrete ones
     :param reg_coef: weight of the similarity regulariser of Eq. 5 in the lambda calculator's loss;
         0 is the paper's "basic MRF"
+    :param kl_coef: weight of Eq. 8's KL term; 1 is the paper's bound, under which the auxiliary policies'
+        pull on ``pi_o`` through the KL cancels against their ``log pi_i`` in the bound's second term, so that
+        ``pi_o`` follows ``Q_o`` alone. Above 1, ``pi_o`` distils the auxiliary policies that lambda trusts
+        (an option beyond the paper, see the docs)
     :param fusion: ``"q"``, the paper's fusion of raw critic values, or ``"advantage"``, the offset- and
         scale-free fusion of advantages (``MRF_SPEC.md``, "A known weakness")
     :param original_reward_auxiliary: add one auxiliary component with ``f = 0`` (a second learner of ``r_o``,
@@ -179,6 +183,7 @@ class MRF(OffPolicyAlgorithm):
         target_update_interval: int = 1,
         target_entropy: str | float = "auto",
         reg_coef: float = 1.0,
+        kl_coef: float = 1.0,
         fusion: str = "q",
         original_reward_auxiliary: bool = False,
         critic_diversity_coef: float = 0.0,
@@ -192,6 +197,8 @@ class MRF(OffPolicyAlgorithm):
     ):
         if fusion not in FUSIONS:
             raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
+        if not (math.isfinite(kl_coef) and kl_coef >= 0):
+            raise ValueError(f"kl_coef must be a finite number >= 0 (1 is the paper's Eq. 8), got {kl_coef!r}")
         # Before SB3's own check, which would suggest a MultiInputPolicy that MRF does not have.
         check_observation_space(getattr(env, "observation_space", None))
         if "n_auxiliary" in (policy_kwargs or {}):
@@ -228,6 +235,7 @@ class MRF(OffPolicyAlgorithm):
         self.target_entropy = target_entropy
         self.target_update_interval = target_update_interval
         self.reg_coef = reg_coef
+        self.kl_coef = kl_coef
         self.fusion = fusion
         self.original_reward_auxiliary = original_reward_auxiliary
         self.critic_diversity_coef = critic_diversity_coef
@@ -545,6 +553,7 @@ class MRF(OffPolicyAlgorithm):
             fusion_at_sample,
             aux_log_prob,
             self._distillation_temperatures(ent_coef),
+            kl_coef=self.kl_coef,
         )  # [B]
         mask = disagreement_mask(mode_grads[:n_aux], mode_grads[-1])  # [m, B]
         regulariser = similarity_penalty(fusion_at_mode.weights, mask)
@@ -585,6 +594,7 @@ class MRF(OffPolicyAlgorithm):
             aux_log_probs,
             self._distillation_temperatures(ent_coef),
             action_weights=target_probs,
+            kl_coef=self.kl_coef,
         )  # [B]
         centred = q_values - q_values.mean(dim=-1, keepdim=True)  # [C, B, n]
         mask = disagreement_mask(centred[:n_aux], centred[-1])  # [m, B]
