@@ -100,10 +100,12 @@ Pendulum-v1:
   reg_coef: 1.0
   policy_kwargs: "dict(net_arch=[64, 64])"
 
-# Shaping: height, speed, approach. As MountainCarContinuousShaped-v0 above.
+# Shaping: speed (the swing's energy: its own policy reaches the goal) and approach (the distance trap).
+# As MountainCarContinuousShaped-v0 above, 2e4 steps, and kl_coef 100: under the paper's Eq. 8 (kl_coef 1)
+# pi_o did not follow the speed policy, which scored 93-98 while pi_o stayed at 0 (docs/mrf.md).
 MountainCarContinuous-v0:
   env_wrapper: sb3_mrf.shaping_sets.MountainCarContinuousShaping
-  n_timesteps: !!float 5e4
+  n_timesteps: !!float 2e4
   policy: 'MlpPolicy'
   callback: sb3_mrf.LambdaLoggerCallback
   learning_rate: !!float 3e-4
@@ -116,6 +118,7 @@ MountainCarContinuous-v0:
   tau: 0.01
   learning_starts: 0
   reg_coef: 1.0
+  kl_coef: 100.0
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Shaping: position, velocity, angle, legs (gymnasium's potential terms as values; r_o keeps its shaping).

@@ -76,6 +76,8 @@ class EnvSetup:
 
 
 MRF_METHODS = ("mrf", "mrf_reg", "mrf_reg_adv")
+# mrf_reg under the paper's own Eq. 8 (kl_coef 1), on the envs whose mrf.yml entry sets another kl_coef
+PAPER_BOUND_METHOD = "mrf_reg_kl1"
 ENVS: dict[str, EnvSetup] = {
     # Goal: +100 at S_G, -0.1 per step, so any return above 90 reached the goal (the best is 99.8).
     "RandomWalk-v0": EnvSetup(
@@ -105,6 +107,16 @@ ENVS: dict[str, EnvSetup] = {
         discrete=False,
         methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, "sac_gsde"),
     ),
+    # The same task with the zoo's standard id and the speed and approach shaping of sb3_mrf.shaping_sets:
+    # the speed term's own policy reaches the goal, which the paper's approach and away terms do not.
+    "MountainCarContinuous-v0": EnvSetup(
+        budgets={"small": 20_000, "full": 50_000},
+        eval_freq={"small": 2_000, "full": 5_000},
+        eval_episodes=5,
+        solve_threshold=90.0,
+        discrete=False,
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, "sac_gsde"),
+    ),
     # Sparse r_o: the terminal +-100 and the fuel costs. 50 or more: landed (provisional threshold).
     "LunarLanderContinuousSparse-v3": EnvSetup(
         budgets={"small": 20_000, "full": 500_000},
@@ -132,7 +144,7 @@ SUITES: dict[str, dict[str, tuple[str, ...]]] = {
     # Sec. 4.1 alone
     "random_walk": {"RandomWalk-v0": ENVS["RandomWalk-v0"].methods},
 }
-ALL_METHODS = ("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, "dqn", "sac_gsde")
+ALL_METHODS = ("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, "dqn", "sac_gsde")
 
 
 @dataclass
@@ -184,6 +196,7 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
     - ``mrf``: ``mrf.yml`` with ``reg_coef 0`` (the paper's basic MRF), raw-Q fusion.
     - ``mrf_reg``: ``mrf.yml``'s ``reg_coef`` (MRF's default 1.0 where the entry sets none), raw-Q fusion.
     - ``mrf_reg_adv``: as ``mrf_reg`` with ``fusion: advantage`` (MRF_SPEC, "A known weakness").
+    - ``mrf_reg_kl1``: as ``mrf_reg`` with ``kl_coef: 1``, the paper's Eq. 8, where the entry sets another.
     - ``dqn``: SB3's DQN, ``hyperparams/dqn_original.yml`` (discrete envs).
     - ``sac_gsde``: the zoo's tuned SAC with gSDE, ``hyperparams/sac_gsde.yml`` (Mountain Car).
     """
@@ -221,11 +234,13 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
             wrappers.append({"sb3_mrf.shaping_sets.PotentialShaping": {"potential": setup.potential, "gamma": gamma}})
         wrappers.append("sb3_mrf.benchmark.EmptyShapingWrapper")
         spec.hyperparams = {"env_wrapper": wrappers, "callback": [diagnostics]}
-    elif method in MRF_METHODS:
+    elif method in (*MRF_METHODS, PAPER_BOUND_METHOD):
         entry = read_zoo_entry(spec.conf, env_id)
         reg_coef = 0.0 if method == "mrf" else float(entry.get("reg_coef", 1.0))
         fusion = "advantage" if method == "mrf_reg_adv" else "q"
         spec.hyperparams = {"reg_coef": reg_coef, "fusion": fusion, "callback": [diagnostics]}
+        if method == PAPER_BOUND_METHOD:
+            spec.hyperparams["kl_coef"] = 1.0
     elif method == "dqn":
         if not setup.discrete:
             raise ValueError(f"dqn needs Discrete actions, {env_id} has Box actions")

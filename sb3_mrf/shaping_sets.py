@@ -54,11 +54,6 @@ def pendulum_potential(obs: np.ndarray) -> float:
 _CAR_GOAL = 0.45
 
 
-def mountain_car_height(obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any]) -> float:
-    """Height of the car, ``sin(3 x')`` in [-1, 1] (the track is ``0.45 sin(3x) + 0.55``)."""
-    return float(np.sin(3.0 * next_obs[0]))
-
-
 def mountain_car_speed(obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, info: dict[str, Any]) -> float:
     """Normalised speed, ``|v'| / 0.07`` in [0, 1]: rewards pumping energy into the swing."""
     return abs(float(next_obs[1])) / 0.07
@@ -70,13 +65,16 @@ def mountain_car_approach(obs: np.ndarray, action: np.ndarray, next_obs: np.ndar
 
 
 class MountainCarContinuousShaping(ShapingRewardWrapper):
-    """``MountainCarContinuous-v0`` shaping: ``height``, ``speed`` (the swing's energy) and ``approach``."""
+    """
+    ``MountainCarContinuous-v0`` shaping: ``speed`` and ``approach``.
+
+    ``speed`` rewards the swing's energy, which is how the goal is reached; ``approach`` is the distance
+    term of the paper's Sec. 4.1, which in Mountain Car leads to the classic trap of pushing right only.
+    """
 
     def __init__(self, env: gym.Env):
         gym.utils.RecordConstructorArgs.__init__(self)
-        super().__init__(
-            env, {"height": mountain_car_height, "speed": mountain_car_speed, "approach": mountain_car_approach}
-        )
+        super().__init__(env, {"speed": mountain_car_speed, "approach": mountain_car_approach})
 
 
 def mountain_car_potential(obs: np.ndarray) -> float:

@@ -98,6 +98,9 @@ def test_methods_map_to_the_shipped_configs():
     assert make_run_spec("RandomWalk-v0", "mrf", 0, "small", "out").hyperparams["reg_coef"] == 0.0
     assert make_run_spec("RandomWalk-v0", "mrf_reg", 0, "small", "out").hyperparams["reg_coef"] == 0.1
     assert make_run_spec("RandomWalk-v0", "mrf_reg_adv", 0, "small", "out").hyperparams["fusion"] == "advantage"
+    paper_bound = make_run_spec("MountainCarContinuous-v0", "mrf_reg_kl1", 0, "small", "out").hyperparams
+    assert paper_bound["kl_coef"] == 1.0  # mrf.yml's entry sets 100
+    assert "kl_coef" not in make_run_spec("MountainCarContinuous-v0", "mrf_reg", 0, "small", "out").hyperparams
     with pytest.raises(ValueError, match="no state potential"):
         make_run_spec("HungryThirsty-v0", "sac_pbrs", 0, "small", "out")
     with pytest.raises(ValueError, match="Discrete"):
