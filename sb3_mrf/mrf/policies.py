@@ -103,7 +103,7 @@ class ComponentCritics(nn.Module):
         super().__init__()
         self.n_components, self.n_critics, self.shared_trunk = n_components, n_critics, shared_trunk
         n_members = n_components * n_critics
-        self._frozen_states = None
+        self._frozen_states: tuple[th.Tensor, th.Tensor] | None = None  # see `frozen_at`
         if not shared_trunk:
             self.q_net = batched_mlp(features_dim + action_dim, n_outputs, net_arch, n_members, activation_fn)
             return
@@ -118,7 +118,6 @@ class ComponentCritics(nn.Module):
         self.head_bias = nn.Parameter(th.empty(n_members, 1, head_dim).uniform_(-bound, bound))
         self.head_activation = activation_fn()
         self.q_net = nn.Sequential(BatchedLinear(head_dim, n_outputs, n_members))
-        self._frozen_states: tuple[th.Tensor, th.Tensor] | None = None  # see `frozen_at`
 
     def forward(self, features: th.Tensor, actions: th.Tensor | None = None) -> th.Tensor:
         """
