@@ -22,8 +22,10 @@ RandomWalk-v0:
   batch_size: 64
   learning_starts: 200
   gamma: 0.99
-  # reg_coef 0.1: the adverse "away" term should be ruled out by lambda, not pulled towards
-  reg_coef: 0.1
+  # reg_coef 10: Eq. 8's gradient on lambda is 10-100x the penalty's at Q values near 100, so the adverse "away"
+  # term is ruled out only with a strong regulariser. Probes, seeds 0-9, 5k steps: with 0.1 and 1 "away" kept
+  # 0.14-0.84 of lambda at the start on most seeds; 10 left it below 0.1 on 10/10 (goal 9/10), 30 on 7/10 (goal 8/10)
+  reg_coef: 10.0
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Sec. 4.2 gridworld: 200-step episodes, 5 shaping terms (one badly scaled, count_norm). Discrete actions.

@@ -96,7 +96,7 @@ def test_methods_map_to_the_shipped_configs():
     box_sac = make_run_spec("MountainCarContinuousShaped-v0", "sac_pbrs", 0, "small", "out")
     assert (box_sac.algo, os.path.basename(box_sac.conf)) == ("sac", "sac_potential.yml")
     assert make_run_spec("RandomWalk-v0", "mrf", 0, "small", "out").hyperparams["reg_coef"] == 0.0
-    assert make_run_spec("RandomWalk-v0", "mrf_reg", 0, "small", "out").hyperparams["reg_coef"] == 0.1
+    assert make_run_spec("RandomWalk-v0", "mrf_reg", 0, "small", "out").hyperparams["reg_coef"] == 10.0
     assert make_run_spec("RandomWalk-v0", "mrf_reg_adv", 0, "small", "out").hyperparams["fusion"] == "advantage"
     paper_bound = make_run_spec("MountainCarContinuous-v0", "mrf_reg_kl1", 0, "small", "out").hyperparams
     assert paper_bound["kl_coef"] == 1.0  # mrf.yml's entry sets 100

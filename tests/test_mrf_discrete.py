@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import DQN
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
@@ -151,6 +152,53 @@ def test_greedy_policy_reaches_the_random_walk_goal_with_an_adverse_shaping_rewa
     # The goal pays +100 and lies 3 steps right of the start: every episode must end there.
     assert min(returns) > 90, returns
     assert max(lengths) == 3, lengths
+
+
+def test_target_temperature_stays_at_most_the_largest_auxiliary_one():
+    model = make_model(gym.make("RandomWalk-v0"))
+    model.learn(100)
+    with th.no_grad():
+        model.log_ent_coef[-1] = 5.0  # as if Eq. 9 had driven alpha_o far above the auxiliaries' (docs)
+    model.train(gradient_steps=1, batch_size=32)
+    assert model.log_ent_coef[-1] == model.log_ent_coef[:-1].max()
+
+
+class RecordLambda(BaseCallback):
+    """Keeps the mean lambda of every training call after ``start`` steps."""
+
+    def __init__(self, start: int):
+        super().__init__()
+        self.start = start
+        self.records: list[np.ndarray] = []
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps > self.start and self.model.fusion_stats:
+            self.records.append(self.model.fusion_stats["lambda"])
+        return True
+
+
+def test_random_walk_rules_out_the_adverse_term_and_reaches_the_goal():
+    """Sec. 4.1's claim at ``hyperparams/mrf.yml``'s settings and the benchmark's 5k steps (seed 1 of 0-9)."""
+    budget = 5000
+    model = MRF(
+        "MlpPolicy",
+        gym.make("RandomWalk-v0"),
+        learning_rate=1e-3,
+        buffer_size=10_000,
+        batch_size=64,
+        learning_starts=200,
+        reg_coef=10.0,
+        policy_kwargs=dict(net_arch=[64, 64]),
+        seed=1,
+    )
+    recorder = RecordLambda(start=int(0.9 * budget))
+    model.learn(budget, callback=recorder)
+    final_lambda = dict(zip(model.auxiliary_names, np.mean(recorder.records, axis=0), strict=True))
+    assert final_lambda["away"] < 0.1, final_lambda
+    returns, _ = evaluate_policy(model, Monitor(gym.make("RandomWalk-v0")), n_eval_episodes=1)
+    assert returns > 90
+    alphas = model._ent_coefs().cpu().numpy()
+    assert alphas[-1] <= alphas[:-1].max()
 
 
 @pytest.mark.slow

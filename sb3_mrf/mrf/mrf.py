@@ -616,14 +616,32 @@ class MRF(OffPolicyAlgorithm):
         # Detached, so the policies are not moved by this loss (rail-berkeley/softlearning#60).
         return -(self.log_ent_coef.unsqueeze(1) * (expected_log_prob.detach() + self.target_entropy)).mean(1).sum()
 
+    def _cap_target_temperature(self) -> None:
+        """
+        Keep ``alpha_o`` at most the largest auxiliary temperature, after each step of Eq. 9 (a deviation).
+
+        Eq. 9 raises ``alpha_o`` while ``pi_o``'s entropy is below its target. Under Eq. 8, though, confident
+        auxiliary policies that disagree fix ``pi_o``'s entropy through the KL and mixture terms whatever
+        ``alpha_o`` is, so the rule can raise ``alpha_o`` without bound. The target critic's entropy bonus then
+        outgrows ``r_o``: on Random Walk, ``alpha_o`` reached 30 in 5k steps (the auxiliaries' 2.4-4.0), and
+        ``Q_o`` came to prefer wandering over the goal. The auxiliaries are plain SAC, so their temperatures
+        are a scale that the rule does keep in check.
+        """
+        assert self.log_ent_coef is not None
+        if self.n_auxiliary > 0:
+            with th.no_grad():
+                self.log_ent_coef[-1].clamp_(max=self.log_ent_coef[:-1].max())
+
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """
-        Algorithm 1's gradient steps, with two documented deviations that avoid doing work twice:
+        Algorithm 1's gradient steps, with two documented deviations that avoid doing work twice and one
+        that keeps ``alpha_o`` bounded:
 
         - step 3 (``phi`` on ``L_pi_o + reg_coef * L_reg``) and step 4 (``theta_o`` on ``L_pi_o``) are one
           simultaneous update from one evaluation of the loss, and step 2 (the auxiliary policies) shares
           its backward pass: their parameters are disjoint, so each still gets exactly its own gradient;
-        - the temperatures (step 5) use the log-probabilities of the policy step's samples.
+        - the temperatures (step 5) use the log-probabilities of the policy step's samples, and ``alpha_o``
+          is then capped (``_cap_target_temperature``).
         """
         self.policy.set_training_mode(True)
         optimizers = [self.actor.optimizer, self.critic.optimizer]
@@ -678,6 +696,7 @@ class MRF(OffPolicyAlgorithm):
                 self.ent_coef_optimizer.zero_grad()
                 ent_coef_loss.backward()
                 self.ent_coef_optimizer.step()
+                self._cap_target_temperature()
                 losses["ent_coef_loss"].append(ent_coef_loss.item())
 
             # 6. Target critics.
