@@ -62,6 +62,8 @@ class EnvSetup:
     :param dense_return: also evaluate pi_o on ``r_o + sum_i f_i`` (Lunar Lander: gymnasium's own return)
     :param small_hyperparams: zoo overrides of the ``small`` budget for every method (e.g. an earlier
         ``learning_starts`` where the yml's would take most of the small budget)
+    :param component_lists: methods that run ``mrf.yml``'s own entry with another shaping list, each
+        with the ``env_kwargs`` that select it (Hungry-Thirsty: the paper's MRF_5 and MRF_7)
     """
 
     budgets: dict[str, int]
@@ -73,11 +75,15 @@ class EnvSetup:
     methods: tuple[str, ...] = ()
     dense_return: bool = False
     small_hyperparams: dict[str, Any] = field(default_factory=dict)
+    component_lists: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 MRF_METHODS = ("mrf", "mrf_reg", "mrf_reg_adv")
 # mrf_reg under the paper's own Eq. 8 (kl_coef 1), on the envs whose mrf.yml entry sets another kl_coef
 PAPER_BOUND_METHOD = "mrf_reg_kl1"
+# Sec. 4.2's shorter list on Hungry-Thirsty: MRF_5 is r1..r3 and the f = 0 auxiliary. Its MRF_7 (r1..r5 and
+# the f = 0 auxiliary) is the yml's entry as it is, which mrf_reg_adv runs.
+HUNGRY_THIRSTY_LISTS = {"mrf_5": {"distance_shaping": False}}
 ENVS: dict[str, EnvSetup] = {
     # Goal: +100 at S_G, -0.1 per step, so any return above 90 reached the goal (the best is 99.8).
     "RandomWalk-v0": EnvSetup(
@@ -90,13 +96,15 @@ ENVS: dict[str, EnvSetup] = {
         methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, "dqn"),
     ),
     # r_o: 1 per step when not hungry, 200 steps. No accepted "solved" level: none is claimed.
+    # Sec. 4.2 compares MRF_0 (sac: discrete SAC, no shaping), MRF_5 (mrf_5) and MRF_7 (mrf_reg_adv).
     "HungryThirsty-v0": EnvSetup(
         budgets={"small": 20_000, "full": 200_000},
         eval_freq={"small": 2_000, "full": 10_000},
         eval_episodes=5,
         solve_threshold=None,
         discrete=True,
-        methods=("sac", "sac_rs", *MRF_METHODS, "dqn"),
+        methods=("sac", "sac_rs", *MRF_METHODS, *HUNGRY_THIRSTY_LISTS, "dqn"),
+        component_lists=HUNGRY_THIRSTY_LISTS,
     ),
     # +100 at the goal minus 0.1 a^2: 90 or more is a goal reached at a small energy cost (issue 5's target).
     "MountainCarContinuousShaped-v0": EnvSetup(
@@ -143,8 +151,10 @@ SUITES: dict[str, dict[str, tuple[str, ...]]] = {
     "paper": {env_id: setup.methods for env_id, setup in ENVS.items()},
     # Sec. 4.1 alone
     "random_walk": {"RandomWalk-v0": ENVS["RandomWalk-v0"].methods},
+    # Sec. 4.2 alone: MRF_0, MRF_5, MRF_7
+    "hungry_thirsty": {"HungryThirsty-v0": ("sac", "mrf_5", "mrf_reg_adv")},
 }
-ALL_METHODS = ("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, "dqn", "sac_gsde")
+ALL_METHODS = ("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *HUNGRY_THIRSTY_LISTS, "dqn", "sac_gsde")
 
 
 @dataclass
@@ -197,6 +207,8 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
     - ``mrf_reg``: ``mrf.yml``'s ``reg_coef`` (MRF's default 1.0 where the entry sets none), raw-Q fusion.
     - ``mrf_reg_adv``: as ``mrf_reg`` with ``fusion: advantage`` (MRF_SPEC, "A known weakness").
     - ``mrf_reg_kl1``: as ``mrf_reg`` with ``kl_coef: 1``, the paper's Eq. 8, where the entry sets another.
+    - ``mrf_5`` (Hungry-Thirsty, Sec. 4.2): ``mrf.yml``'s entry unchanged but for the paper's MRF_5
+      shaping list (``EnvSetup.component_lists``). The entry as it is, MRF_7, is ``mrf_reg_adv``.
     - ``dqn``: SB3's DQN, ``hyperparams/dqn_original.yml`` (discrete envs).
     - ``sac_gsde``: the zoo's tuned SAC with gSDE, ``hyperparams/sac_gsde.yml`` (Mountain Car).
     """
@@ -233,7 +245,8 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
             gamma = read_zoo_entry(spec.conf, env_id).get("gamma", 0.99)
             wrappers.append({"sb3_mrf.shaping_sets.PotentialShaping": {"potential": setup.potential, "gamma": gamma}})
         wrappers.append("sb3_mrf.benchmark.EmptyShapingWrapper")
-        spec.hyperparams = {"env_wrapper": wrappers, "callback": [diagnostics]}
+        # n = 0 with nothing added: the yml's f = 0 auxiliary would make it MRF with m = 1, not SAC
+        spec.hyperparams = {"env_wrapper": wrappers, "callback": [diagnostics], "original_reward_auxiliary": False}
     elif method in (*MRF_METHODS, PAPER_BOUND_METHOD):
         entry = read_zoo_entry(spec.conf, env_id)
         reg_coef = 0.0 if method == "mrf" else float(entry.get("reg_coef", 1.0))
@@ -241,6 +254,10 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         spec.hyperparams = {"reg_coef": reg_coef, "fusion": fusion, "callback": [diagnostics]}
         if method == PAPER_BOUND_METHOD:
             spec.hyperparams["kl_coef"] = 1.0
+    elif method in setup.component_lists:
+        spec.hyperparams = {"env_kwargs": setup.component_lists[method], "callback": [diagnostics]}
+    elif method in HUNGRY_THIRSTY_LISTS:
+        raise ValueError(f"{method} is one of Hungry-Thirsty's shaping lists (Sec. 4.2), not defined on {env_id}")
     elif method == "dqn":
         if not setup.discrete:
             raise ValueError(f"dqn needs Discrete actions, {env_id} has Box actions")

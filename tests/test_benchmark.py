@@ -107,6 +107,24 @@ def test_methods_map_to_the_shipped_configs():
         make_run_spec("HopperShaped-v5", "dqn", 0, "small", "out")
 
 
+def test_hungry_thirsty_runs_the_papers_component_lists(tmp_path):
+    """Sec. 4.2: MRF_0 is discrete SAC (no component but the target), MRF_5 has r1..r3 and the f = 0 auxiliary."""
+    out = str(tmp_path / "bench")
+    args = ["--suite", "hungry_thirsty", "--seeds", "1", "--methods", "sac", "mrf_5", "--n-timesteps", "200"]
+    assert benchmark.main([*args, "--out", out]) == 0
+    names = {
+        method: list(
+            np.load(os.path.join(out, "runs", "HungryThirsty-v0", method, "seed0", "diagnostics.npz"))[
+                "component_names"
+            ]
+        )
+        for method in ("sac", "mrf_5")
+    }
+    assert names == {"sac": ["target"], "mrf_5": ["consume", "count_norm", "singh_optimal", "original", "target"]}
+    with pytest.raises(ValueError, match="Hungry-Thirsty"):
+        make_run_spec("RandomWalk-v0", "mrf_5", 0, "small", "out")
+
+
 def test_evaluation_returns_are_on_r_o_under_the_summed_shaping():
     # The zoo's make_vec_env puts the Monitor, which EvalCallback reads, under the yml's env_wrapper
     env = make_vec_env("RandomWalk-v0", wrapper_class=lambda e: EmptyShapingWrapper(SummedShapingWrapper(e)))
