@@ -35,13 +35,14 @@ HungryThirsty-v0:
   callback: sb3_mrf.LambdaLoggerCallback
   learning_rate: !!float 3e-4
   buffer_size: 200000
-  batch_size: 256
+  batch_size: 128
   learning_starts: 1000
   gamma: 0.99
   # advantage fusion is scale-free, which matters with count_norm's values of up to 1e4 per step
   fusion: 'advantage'
   original_reward_auxiliary: True
-  policy_kwargs: "dict(net_arch=[256, 256])"
+  # a one-hot 6x6 grid: small nets, so that 7 components train at about 15 ms a step on one CPU core
+  policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Sec. 4.3 Mountain Car, sparse +100 at the goal, 2 distance shaping terms (approach, away).
 # From the zoo's SAC MountainCarContinuous-v0 (gamma 0.9999, batched updates, fixed ent_coef 0.1), less gSDE.
