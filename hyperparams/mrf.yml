@@ -41,7 +41,7 @@ HungryThirsty-v0:
   # advantage fusion is scale-free, which matters with count_norm's values of up to 1e4 per step
   fusion: 'advantage'
   original_reward_auxiliary: True
-  # a one-hot 6x6 grid: small nets, so that 7 components train at about 15 ms a step on one CPU core
+  # a one-hot 6x6 grid needs no [256, 256]: with [64, 64] a 20k-step MRF_5 run took 214 s here, evaluations included
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Sec. 4.3 Mountain Car, sparse +100 at the goal, 2 distance shaping terms (approach, away).
