@@ -63,7 +63,7 @@ class EnvSetup:
     :param small_hyperparams: zoo overrides of the ``small`` budget for every method (e.g. an earlier
         ``learning_starts`` where the yml's would take most of the small budget)
     :param component_lists: methods that run ``mrf.yml``'s own entry with another shaping list, each
-        with the ``env_kwargs`` that select it (Hungry-Thirsty: the paper's MRF_5 and MRF_7)
+        with the ``env_kwargs`` that select it (Hungry-Thirsty: the paper's MRF_5)
     """
 
     budgets: dict[str, int]

@@ -130,7 +130,8 @@ class MRF(OffPolicyAlgorithm):
     :param optimize_memory_usage: the memory-efficient replay buffer variant (needs
         ``replay_buffer_kwargs=dict(handle_timeout_termination=False)``, as in SB3)
     :param ent_coef: the temperature of every component: ``"auto"`` (learned, initial value 1),
-        ``"auto_0.1"`` (learned, initial value 0.1) or a fixed float
+        ``"auto_0.1"`` (learned, initial value 0.1) or a fixed float. A learned ``alpha_o`` is kept at most the
+        largest auxiliary temperature (see ``_cap_target_temperature``)
     :param target_update_interval: update the target critics every ``target_update_interval`` gradient steps
     :param target_entropy: target entropy of every component's temperature; ``"auto"`` is ``-dim(A)`` for Box
         actions and ``0.5 log |A|`` for Discrete ones
