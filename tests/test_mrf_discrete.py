@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import DQN
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_mrf import MRF, ShapingRewardWrapper
+from sb3_mrf.benchmark import BenchmarkDiagnosticsCallback, final_window
 
 TINY = dict(learning_starts=64, batch_size=32, seed=0, policy_kwargs=dict(net_arch=[32]))
 
@@ -163,21 +163,7 @@ def test_target_temperature_stays_at_most_the_largest_auxiliary_one():
     assert model.log_ent_coef[-1] == model.log_ent_coef[:-1].max()
 
 
-class RecordLambda(BaseCallback):
-    """Keeps the mean lambda of every training call after ``start`` steps."""
-
-    def __init__(self, start: int):
-        super().__init__()
-        self.start = start
-        self.records: list[np.ndarray] = []
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps > self.start and self.model.fusion_stats:
-            self.records.append(self.model.fusion_stats["lambda"])
-        return True
-
-
-def test_random_walk_rules_out_the_adverse_term_and_reaches_the_goal():
+def test_random_walk_rules_out_the_adverse_term_and_reaches_the_goal(tmp_path):
     """Sec. 4.1's claim at ``hyperparams/mrf.yml``'s settings and the benchmark's 5k steps (seed 1 of 0-9)."""
     budget = 5000
     model = MRF(
@@ -191,9 +177,10 @@ def test_random_walk_rules_out_the_adverse_term_and_reaches_the_goal():
         policy_kwargs=dict(net_arch=[64, 64]),
         seed=1,
     )
-    recorder = RecordLambda(start=int(0.9 * budget))
-    model.learn(budget, callback=recorder)
-    final_lambda = dict(zip(model.auxiliary_names, np.mean(recorder.records, axis=0), strict=True))
+    # The benchmark's own recorder and "final" (the mean over the last tenth of the records)
+    log_path = str(tmp_path / "diagnostics.npz")
+    model.learn(budget, callback=BenchmarkDiagnosticsCallback(log_path, eval_freq=10 * budget, n_eval_episodes=1))
+    final_lambda = dict(zip(model.auxiliary_names, final_window(np.load(log_path)["lambda_"]), strict=True))
     assert final_lambda["away"] < 0.1, final_lambda
     returns, _ = evaluate_policy(model, Monitor(gym.make("RandomWalk-v0")), n_eval_episodes=1)
     assert returns > 90
