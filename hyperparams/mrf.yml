@@ -46,6 +46,9 @@ HungryThirsty-v0:
 
 # Sec. 4.3 Mountain Car, sparse +100 at the goal, 2 distance shaping terms (approach, away).
 # From the zoo's SAC MountainCarContinuous-v0 (gamma 0.9999, batched updates, fixed ent_coef 0.1), less gSDE.
+# Neither term's own policy swings up by itself, so it explores with the OU noise of the zoo's TD3/DDPG entries for
+# this task (sigma 0.5), and kl_coef is 100 as for MountainCarContinuous-v0 below. Probes, 20k steps, seeds 0-3:
+# pi_o ended at -65, 76, -79 and 94; without the noise, seed 0 stayed below 0 at every evaluation.
 MountainCarContinuousShaped-v0:
   n_timesteps: !!float 5e4
   policy: 'MlpPolicy'
@@ -59,7 +62,10 @@ MountainCarContinuousShaped-v0:
   gamma: 0.9999
   tau: 0.01
   learning_starts: 0
+  noise_type: 'ornstein-uhlenbeck'
+  noise_std: 0.5
   reg_coef: 1.0
+  kl_coef: 100.0
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Sec. 4.3 Lunar Lander with gymnasium's dense shaping moved out of r_o into 4 components.

@@ -18,6 +18,9 @@ MountainCarContinuousShaped-v0:
   gamma: 0.9999
   tau: 0.01
   learning_starts: 0
+  # the exploration noise of mrf.yml's entry, so that the methods differ only in what they learn from
+  noise_type: 'ornstein-uhlenbeck'
+  noise_std: 0.5
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 LunarLanderContinuousSparse-v3:

@@ -113,7 +113,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=90.0,
         discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, "sac_gsde"),
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, "sac_gsde"),
     ),
     # The same task with the zoo's standard id and the speed and approach shaping of sb3_mrf.shaping_sets:
     # the speed term's own policy reaches the goal, which the paper's approach and away terms do not.
