@@ -116,7 +116,7 @@ ENVS: dict[str, EnvSetup] = {
         methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, "sac_gsde"),
     ),
     # The same task with the zoo's standard id and the speed and approach shaping of sb3_mrf.shaping_sets:
-    # the speed term's own policy reaches the goal, which the paper's approach and away terms do not.
+    # the speed term's own policy reaches the goal without exploration noise; the paper's approach and away do not.
     "MountainCarContinuous-v0": EnvSetup(
         budgets={"small": 20_000, "full": 50_000},
         eval_freq={"small": 2_000, "full": 5_000},
