@@ -49,6 +49,8 @@ HungryThirsty-v0:
 # Neither term's own policy swings up by itself, so it explores with the OU noise of the zoo's TD3/DDPG entries for
 # this task (sigma 0.5), and kl_coef is 100 as for MountainCarContinuous-v0 below. Probes, 20k steps, seeds 0-3:
 # pi_o ended at -65, 76, -79 and 94; without the noise, seed 0 stayed below 0 at every evaluation.
+# Advantage fusion: the raw-Q fusion's lambda sat on the always-positive away where the car climbs. Benchmark,
+# 20k steps, 5 seeds: pi_o solved 3/5 with it, 1/5 with fusion 'q' (docs/results.md).
 MountainCarContinuousShaped-v0:
   n_timesteps: !!float 5e4
   policy: 'MlpPolicy'
@@ -66,6 +68,7 @@ MountainCarContinuousShaped-v0:
   noise_std: 0.5
   reg_coef: 1.0
   kl_coef: 100.0
+  fusion: 'advantage'
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Sec. 4.3 Lunar Lander with gymnasium's dense shaping moved out of r_o into 4 components.
