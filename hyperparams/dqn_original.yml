@@ -27,7 +27,7 @@ HungryThirsty-v0:
   policy: 'MlpPolicy'
   learning_rate: !!float 3e-4
   buffer_size: 200000
-  batch_size: 256
+  batch_size: 128
   learning_starts: 1000
   gamma: 0.99
   target_update_interval: 1000
@@ -35,4 +35,4 @@ HungryThirsty-v0:
   gradient_steps: 1
   exploration_fraction: 0.1
   exploration_final_eps: 0.05
-  policy_kwargs: "dict(net_arch=[256, 256])"
+  policy_kwargs: "dict(net_arch=[64, 64])"
