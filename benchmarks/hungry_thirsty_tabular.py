@@ -78,7 +78,9 @@ def main() -> None:
     parser.add_argument("--shaping", default=None, help="a shaping term of HungryThirsty-v0 to add to r_o")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--steps", type=int, default=200_000)
-    parser.add_argument("--q-init", type=float, default=0.0, help="initial Q value (0 is optimistic for negative rewards)")
+    parser.add_argument(
+        "--q-init", type=float, default=0.0, help="initial Q value (0 is optimistic for negative rewards)"
+    )
     args = parser.parse_args()
     for seed in args.seeds:
         meals, first_meal, late_rate = q_learning(args.shaping, seed, args.steps, args.q_init)
