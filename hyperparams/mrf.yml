@@ -50,7 +50,7 @@ HungryThirsty-v0:
 # this task (sigma 0.5), and kl_coef is 100 as for MountainCarContinuous-v0 below. Probes, 20k steps, seeds 0-3:
 # pi_o ended at -65, 76, -79 and 94; without the noise, seed 0 stayed below 0 at every evaluation.
 # Advantage fusion: the raw-Q fusion's lambda sat on the always-positive away where the car climbs. Benchmark,
-# 20k steps: pi_o solved 7/10 seeds with it, 1/5 with fusion 'q' (docs/results.md).
+# 20k steps: pi_o solved 7/10 seeds with it, 2/10 with fusion 'q' (docs/results.md).
 MountainCarContinuousShaped-v0:
   n_timesteps: !!float 5e4
   policy: 'MlpPolicy'
