@@ -47,8 +47,8 @@ HungryThirsty-v0:
 # Sec. 4.3 Mountain Car, sparse +100 at the goal, 2 distance shaping terms (approach, away).
 # From the zoo's SAC MountainCarContinuous-v0 (gamma 0.9999, batched updates, fixed ent_coef 0.1), less gSDE.
 # Neither term's own policy swings up by itself, so it explores with the OU noise of the zoo's TD3/DDPG entries for
-# this task (sigma 0.5), and kl_coef is 100 as for MountainCarContinuous-v0 below. Probes, 20k steps, seeds 0-3:
-# pi_o ended at -65, 76, -79 and 94; without the noise, seed 0 stayed below 0 at every evaluation.
+# this task (sigma 0.5), and kl_coef is 100 as for MountainCarContinuous-v0 below. Probes (fusion 'q'), 20k steps,
+# seeds 0-3: pi_o ended at -65, 76, -79 and 94; without the noise, seed 0 stayed below 0 at every evaluation.
 # Advantage fusion: the raw-Q fusion's lambda sat on the always-positive away where the car climbs. Benchmark,
 # 20k steps: pi_o solved 7/10 seeds with it, 2/10 with fusion 'q' (docs/results.md).
 MountainCarContinuousShaped-v0:
