@@ -30,7 +30,8 @@ RandomWalk-v0:
 
 # Sec. 4.2 gridworld: 200-step episodes, 5 shaping terms (one badly scaled, count_norm). Discrete actions.
 # The paper trains for 1M update steps; 200k here (a 200k MRF_7 run took 45 min on 2 cores), where nothing ate in any
-# run, while a tabular Q-learner with an optimistic start eats within 43k (benchmarks/hungry_thirsty_exploration.py).
+# run, while a tabular Q-learner with an optimistic start eats within 43k; DQN on r_o + singh_optimal did not in 1M
+# (benchmarks/hungry_thirsty_exploration.py).
 HungryThirsty-v0:
   n_timesteps: !!float 2e5
   policy: 'MlpPolicy'
