@@ -6,8 +6,8 @@ each seed the number of meals, the step of the first one and the meals per 200-s
 tenth of training. Learners:
 
 - ``tabular``: epsilon-greedy (0.1) Q-learning over (cell, hungry, thirsty), its table started at ``--q-init``;
-- ``dqn``: SB3's DQN; ``sac``: discrete SAC (MRF with n = 0), both with ``mrf.yml``'s Hungry-Thirsty nets,
-  batch and learning rate.
+- ``dqn``: SB3's DQN; ``sac``: discrete SAC (MRF with n = 0), both with the nets, batch, learning rate and
+  other settings they share from ``mrf.yml``'s Hungry-Thirsty entry.
 
     python benchmarks/hungry_thirsty_exploration.py --shaping singh_optimal --seeds 0 1
     python benchmarks/hungry_thirsty_exploration.py --shaping singh_optimal --q-init -10  # no optimism
@@ -16,6 +16,7 @@ tenth of training. Learners:
 """
 
 import argparse
+import os
 from typing import Any
 
 import gymnasium as gym
@@ -24,12 +25,15 @@ from stable_baselines3 import DQN
 
 import sb3_mrf  # noqa: F401  (registers HungryThirsty-v0)
 from sb3_mrf import MRF
-from sb3_mrf.benchmark import EmptyShapingWrapper
+from sb3_mrf.benchmark import HYPERPARAMS_DIR, EmptyShapingWrapper, read_zoo_entry
 from sb3_mrf.envs.hungry_thirsty import SIZE
-from sb3_mrf.wrappers import SHAPING_INFO_KEY, SummedShapingWrapper
+from sb3_mrf.wrappers import SummedShapingWrapper
 
+ENV_ID = "HungryThirsty-v0"
 N_CELLS = SIZE * SIZE
 DEEP_LEARNERS = ("dqn", "sac")
+# The keys of mrf.yml's entry that DQN and discrete SAC share
+SHARED_SETTINGS = ("learning_rate", "buffer_size", "batch_size", "learning_starts", "gamma", "policy_kwargs")
 
 
 class MealCounter(gym.Wrapper):
@@ -55,6 +59,13 @@ class MealCounter(gym.Wrapper):
         return len(self.meal_steps), (self.meal_steps[0] if self.meal_steps else None), late_meals / late_episodes
 
 
+def make_env(shaping: str | None) -> tuple[MealCounter, SummedShapingWrapper]:
+    """The env rewarding ``r_o`` (+ the shaping term named ``shaping``), and the meal counter under it."""
+    counter = MealCounter(gym.make(ENV_ID))
+    weights = [float(name == shaping) for name in counter.unwrapped.shaping_names]
+    return counter, SummedShapingWrapper(counter, weights=weights)
+
+
 def table_index(obs: np.ndarray) -> tuple[int, int, int]:
     """(cell, hungry, thirsty) from the observation; the food and water corners are fixed by default."""
     return int(obs[:N_CELLS].argmax()), int(obs[N_CELLS]), int(obs[N_CELLS + 1])
@@ -74,8 +85,7 @@ def q_learning(
 
     :return: ``MealCounter.summary()``
     """
-    env = MealCounter(gym.make("HungryThirsty-v0"))
-    shaping_index = env.unwrapped.shaping_names.index(shaping) if shaping else None
+    counter, env = make_env(shaping)
     n_actions = env.action_space.n
     rng = np.random.default_rng(seed)
     q_table = np.full((N_CELLS, 2, 2, n_actions), q_init)
@@ -87,15 +97,14 @@ def q_learning(
         else:  # greedy, ties broken at random
             values = q_table[state]
             action = int(rng.choice(np.flatnonzero(values == values.max())))
-        obs, meal, _, truncated, info = env.step(action)
-        reward = meal + (info[SHAPING_INFO_KEY][shaping_index] if shaping_index is not None else 0.0)
+        obs, reward, _, truncated, _ = env.step(action)
         next_state = table_index(obs)
         q_table[state][action] += learning_rate * (reward + gamma * q_table[next_state].max() - q_table[state][action])
         state = next_state
         if truncated:  # the task never terminates; the time limit is not a terminal state for the update above
             obs, _ = env.reset()
             state = table_index(obs)
-    return env.summary()
+    return counter.summary()
 
 
 def deep_learning(learner: str, shaping: str | None, seed: int, n_steps: int) -> tuple[int, int | None, float]:
@@ -104,12 +113,11 @@ def deep_learning(learner: str, shaping: str | None, seed: int, n_steps: int) ->
 
     :return: ``MealCounter.summary()``
     """
-    counter = MealCounter(gym.make("HungryThirsty-v0"))
-    names = counter.unwrapped.shaping_names
-    summed = SummedShapingWrapper(counter, weights=[float(name == shaping) for name in names])
+    counter, summed = make_env(shaping)
     env = EmptyShapingWrapper(summed)  # MRF with n = 0 learns on the summed reward alone
-    settings = dict(learning_rate=3e-4, buffer_size=200_000, batch_size=128, learning_starts=1000, gamma=0.99)
-    settings.update(policy_kwargs=dict(net_arch=[64, 64]), seed=seed)
+    entry = read_zoo_entry(os.path.join(HYPERPARAMS_DIR, "mrf.yml"), ENV_ID)
+    settings = {key: entry[key] for key in SHARED_SETTINGS} | {"seed": seed}
+    settings["policy_kwargs"] = eval(settings["policy_kwargs"])  # a string in zoo ymls, which the zoo evals too
     if learner == "dqn":
         model = DQN("MlpPolicy", env, **settings)
     else:
