@@ -26,6 +26,7 @@ RandomWalk-v0:
   # term is ruled out only with a strong regulariser. Probes, seeds 0-9, 5k steps: with 0.1 and 1 "away" kept
   # 0.14-0.84 of lambda at the start on most seeds; 10 left it below 0.1 on 10/10 (goal 9/10), 30 on 7/10 (goal 8/10)
   reg_coef: 10.0
+  # target_entropy stays auto: 0.1-0.15 reached the goal on 10/10 but left away at 0.1 or more on 4-5/10 (docs/results.md)
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Sec. 4.2 gridworld: 200-step episodes, 5 shaping terms (one badly scaled, count_norm). Discrete actions.
