@@ -25,6 +25,7 @@ RandomWalk-v0:
   # reg_coef 10: Eq. 8's gradient on lambda is 10-100x the penalty's at Q values near 100, so the adverse "away"
   # term is ruled out only with a strong regulariser. Probes, seeds 0-9, 5k steps: with 0.1 and 1 "away" kept
   # 0.14-0.84 of lambda at the start on most seeds; 10 left it below 0.1 on 10/10 (goal 9/10), 30 on 7/10 (goal 8/10)
+  # At 10k steps (this entry's budget) reg_coef 10 keeps away below 0.1 on 6/10 and the goal on 6/10 (docs/results.md)
   reg_coef: 10.0
   # target_entropy stays auto: 0.1-0.15 reached the goal on 10/10 but left away at 0.1 or more on 4-5/10 (docs/results.md)
   policy_kwargs: "dict(net_arch=[64, 64])"
