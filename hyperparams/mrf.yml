@@ -28,7 +28,7 @@ RandomWalk-v0:
   # At 10k steps (this entry's budget) reg_coef 10 keeps away below 0.1 on 6/10 and the goal on 6/10 (docs/results.md)
   reg_coef: 10.0
   # target_entropy stays auto: at 5k steps 0.1-0.15 reached the goal on 10/10 but left away at 0.1 or more on 4-5/10;
-  # at 10k 0.15 did better than auto on both (10/10, 7/10), in probes only so far (docs/results.md)
+  # at 10k 0.15 did better than auto on both in the harness (goal 10/10, away 7/10); the 5k suite is not rerun yet
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Sec. 4.2 gridworld: 200-step episodes, 5 shaping terms (one badly scaled, count_norm). Discrete actions.
