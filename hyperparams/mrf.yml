@@ -27,8 +27,8 @@ RandomWalk-v0:
   # 0.14-0.84 of lambda at the start on most seeds; 10 left it below 0.1 on 10/10 (goal 9/10), 30 on 7/10 (goal 8/10)
   # At 10k steps (this entry's budget) reg_coef 10 keeps away below 0.1 on 6/10 and the goal on 6/10 (docs/results.md)
   reg_coef: 10.0
-  # target_entropy stays auto: at 5k steps 0.1-0.15 reached the goal on 10/10 but left away at 0.1 or more on 4-5/10;
-  # at 10k 0.15 did better than auto on both in the harness (goal 10/10, away 7/10); the 5k suite is not rerun yet
+  # target_entropy stays auto for now: in the harness 0.15 reached the goal on 10/10 and left away below 0.1 on 7/10
+  # at both 5k and 10k steps (auto: 9/10 and 10/10 at 5k, 6/10 and 6/10 at 10k; docs/results.md)
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Sec. 4.2 gridworld: 200-step episodes, 5 shaping terms (one badly scaled, count_norm). Discrete actions.
