@@ -702,7 +702,12 @@ def write_tables(rows: list[dict[str, Any]], lambdas: list[dict[str, Any]], out:
 
 
 def write_versions(out: str, argv: Sequence[str]) -> None:
-    """The exact command and the versions that produced ``out``."""
+    """
+    Append the exact command and the versions of this training invocation to ``out/versions.txt``.
+
+    Appended, not overwritten: a folder filled by several commands (``--methods`` added later) keeps the
+    provenance of every run in it.
+    """
     from importlib.metadata import version
 
     import rl_zoo3
@@ -727,8 +732,10 @@ def write_versions(out: str, argv: Sequence[str]) -> None:
         f"rliable: {version('rliable')}",
         f"sb3_mrf: {version('sb3_mrf')}",
     ]
-    with open(os.path.join(out, "versions.txt"), "w") as f:
-        f.write("\n".join(lines) + "\n")
+    path = os.path.join(out, "versions.txt")
+    separator = "\n" if os.path.exists(path) else ""
+    with open(path, "a") as f:
+        f.write(separator + "\n".join(lines) + "\n")
 
 
 def write_raw(results: dict[tuple[str, str], MethodResult], out: str) -> None:

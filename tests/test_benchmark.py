@@ -25,6 +25,7 @@ from sb3_mrf.benchmark import (
     make_run_spec,
     run_one,
     solve_fraction,
+    write_versions,
 )
 from sb3_mrf.wrappers import SHAPING_INFO_KEY, SummedShapingWrapper
 
@@ -166,6 +167,18 @@ def test_tiny_random_walk_benchmark_writes_the_table_and_the_figures(tmp_path):
     assert "away" in Path(out, "lambda.md").read_text()
     assert "command: python -m sb3_mrf.benchmark" in Path(out, "versions.txt").read_text()
     assert "RandomWalk-v0/mrf_reg/lambda" in np.load(os.path.join(out, "raw.npz")).files
+
+
+def test_versions_keep_every_command_that_trained_into_the_folder(tmp_path):
+    write_versions(str(tmp_path), ["--methods", "sac"])
+    write_versions(str(tmp_path), ["--methods", "dqn"])
+    text = Path(tmp_path, "versions.txt").read_text()
+    commands = [line for line in text.splitlines() if line.startswith("command:")]
+    assert commands == [
+        "command: python -m sb3_mrf.benchmark --methods sac",
+        "command: python -m sb3_mrf.benchmark --methods dqn",
+    ]
+    assert text.count("stable_baselines3: ") == 2
 
 
 def test_final_lambda_is_the_mean_over_the_last_tenth_of_training():
