@@ -25,10 +25,13 @@ RandomWalk-v0:
   # reg_coef 10: Eq. 8's gradient on lambda is 10-100x the penalty's at Q values near 100, so the adverse "away"
   # term is ruled out only with a strong regulariser. Probes, seeds 0-9, 5k steps: with 0.1 and 1 "away" kept
   # 0.14-0.84 of lambda at the start on most seeds; 10 left it below 0.1 on 10/10 (goal 9/10), 30 on 7/10 (goal 8/10)
-  # At 10k steps (this entry's budget) reg_coef 10 keeps away below 0.1 on 6/10 and the goal on 6/10 (docs/results.md)
+  # (all with auto target entropy; with 0.15, below, and 10k steps: 5 gave 6/10 and goal 8/10, 20 8/10 and goal 8/10)
   reg_coef: 10.0
-  # target_entropy stays auto for now: in the harness 0.15 reached the goal on 10/10 and left away below 0.1 on 7/10
-  # at both 5k and 10k steps (auto: 9/10 and 10/10 at 5k, 6/10 and 6/10 at 10k; docs/results.md)
+  # target_entropy 0.15 nats (auto is 0.5 log 2 = 0.35): the best policy here is deterministic, and with auto SAC's
+  # temperature overshoots (alpha 5-10 at 2.5k steps) until wandering is worth more than the goal. In the harness,
+  # seeds 0-9, 0.15 reached the goal on 10/10 and left away below 0.1 on 7/10 at both 5k and 10k steps; auto gave
+  # 9/10 and 10/10 at 5k, 6/10 and 6/10 at 10k (docs/results.md)
+  target_entropy: 0.15
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Sec. 4.2 gridworld: 200-step episodes, 5 shaping terms (one badly scaled, count_norm). Discrete actions.
