@@ -7,7 +7,9 @@ Each (env, method, seed) is one ``rl_zoo3 train`` subprocess with the shipped co
 (MRF knobs changed through the zoo's ``--hyperparams key:value``), its own log folder
 ``<out>/runs/<env>/<method>/seed<k>/`` and ``--eval-freq``/``--eval-episodes``, so that the zoo writes its
 ``evaluations.npz``. A run whose final model and ``evaluations.npz`` exist is not redone, so an interrupted
-benchmark resumes and disjoint shards (``--envs``/``--seeds``/``--first-seed``) may share one ``--out``.
+benchmark resumes and disjoint shards (``--envs``/``--seeds``/``--first-seed``) may share one ``--out``. Nor is
+a run archived in ``<out>/raw.npz``, the small file that is committed where git ignores the run folders: on a
+clean clone, a benchmark adds seeds and methods to the committed results and redoes none of them.
 
 Evaluation is on ``r_o``: the zoo's ``EvalCallback`` reads returns off the ``Monitor`` that
 ``make_vec_env`` puts *under* the yml's ``env_wrapper``, so the summed and potential shaping wrappers of
@@ -544,6 +546,19 @@ def iqm_curve_with_ci(curves: np.ndarray, reps: int = 500, seed: int = 0) -> tup
 
 
 @dataclass
+class RunRecord:
+    """One finished run, loaded from its zoo folder or from the ``raw.npz`` archive of ``--out``."""
+
+    timesteps: np.ndarray  # [T]
+    curve: np.ndarray  # [T], mean return per evaluation
+    diagnostics: dict[str, np.ndarray] | None = None  # MRF runs: ``diagnostics.npz``'s arrays
+    dense_final: float | None = None  # the final return on r_o + sum_i f_i (DenseReturnCallback)
+
+
+RunKey = tuple[str, str, int]  # (env, method, seed)
+
+
+@dataclass
 class MethodResult:
     """The runs of one method on one env, loaded."""
 
@@ -556,29 +571,47 @@ class MethodResult:
     dense_final: np.ndarray | None = None  # [seeds], the final return on r_o + sum_i f_i (DenseReturnCallback)
 
 
-def collect(specs: Sequence[RunSpec]) -> dict[tuple[str, str], MethodResult]:
-    """Load every finished run, grouped by (env, method); curves are cut to the shortest run."""
-    grouped: dict[tuple[str, str], list[RunSpec]] = {}
+def load_run(spec: RunSpec) -> RunRecord:
+    """A finished run's evaluations, diagnostics and dense final return, from its zoo folder."""
+    timesteps, curve = load_curve(spec)
+    dense_path = os.path.join(spec.folder, "dense.npz")
+    dense_final = float(np.load(dense_path)["results"][-1].mean()) if os.path.isfile(dense_path) else None
+    return RunRecord(timesteps, curve, load_diagnostics(spec), dense_final)
+
+
+def collect(specs: Sequence[RunSpec], archive: dict[RunKey, RunRecord] | None = None) -> dict[RunKey, RunRecord]:
+    """
+    Every finished run of ``specs``: from its zoo folder, or else from ``archive`` (``read_archive``).
+
+    The folder wins, so a run redone with ``--force`` replaces its archived copy.
+    """
+    runs = {}
     for spec in specs:
+        key = (spec.env_id, spec.method, spec.seed)
         if is_finished(spec):
-            grouped.setdefault((spec.env_id, spec.method), []).append(spec)
+            runs[key] = load_run(spec)
+        elif archive and key in archive:
+            runs[key] = archive[key]
+    return runs
+
+
+def group_runs(runs: dict[RunKey, RunRecord]) -> dict[tuple[str, str], MethodResult]:
+    """Runs grouped by (env, method), in seed order; curves are cut to the shortest run."""
+    grouped: dict[tuple[str, str], list[tuple[int, RunRecord]]] = {}
+    for (env_id, method, seed), run in sorted(runs.items()):
+        grouped.setdefault((env_id, method), []).append((seed, run))
     results = {}
-    for key, group in grouped.items():
-        loaded = [load_curve(spec) for spec in group]
-        length = min(len(t) for t, _ in loaded)
-        diagnostics = [d for d in (load_diagnostics(spec) for spec in group) if d is not None]
-        dense_paths = [os.path.join(spec.folder, "dense.npz") for spec in group]
-        dense_final = None
-        if all(os.path.isfile(path) for path in dense_paths):
-            dense_final = np.array([np.load(path)["results"][-1].mean() for path in dense_paths])
-        results[key] = MethodResult(
-            env_id=key[0],
-            method=key[1],
-            seeds=[spec.seed for spec in group],
-            timesteps=loaded[0][0][:length],
-            curves=np.stack([curve[:length] for _, curve in loaded]),
-            diagnostics=diagnostics,
-            dense_final=dense_final,
+    for (env_id, method), group in grouped.items():
+        length = min(len(run.timesteps) for _, run in group)
+        dense = [run.dense_final for _, run in group]
+        results[(env_id, method)] = MethodResult(
+            env_id=env_id,
+            method=method,
+            seeds=[seed for seed, _ in group],
+            timesteps=group[0][1].timesteps[:length],
+            curves=np.stack([run.curve[:length] for _, run in group]),
+            diagnostics=[run.diagnostics for _, run in group if run.diagnostics is not None],
+            dense_final=None if None in dense else np.array(dense),
         )
     return results
 
@@ -738,13 +771,24 @@ def write_versions(out: str, argv: Sequence[str]) -> None:
         f.write(separator + "\n".join(lines) + "\n")
 
 
+# diagnostics.npz's per-seed series and the x axis each is recorded on; the names are the same for every seed
+DIAGNOSTIC_SERIES = (
+    ("lambda_", "train_timesteps"),
+    ("similarity", "train_timesteps"),
+    ("eval_returns", "eval_timesteps"),
+)
+DIAGNOSTIC_NAMES = ("auxiliary_names", "component_names")
+
+
 def write_raw(results: dict[tuple[str, str], MethodResult], out: str) -> None:
     """
-    Every run's curve and diagnostics in one ``raw.npz`` (small, unlike the zoo's run folders).
+    Every run's curve and diagnostics in one ``raw.npz`` (small, unlike the zoo's run folders, which git
+    ignores): the archive that ``read_archive`` resumes from.
 
     Keys ``<env>/<method>/<field>``: ``seeds``, ``timesteps``, ``curves`` ``[seeds, T]`` (the zoo's
-    evaluations, mean over episodes) and, for MRF, ``lambda``/``similarity`` ``[seeds, T', n_aux]``,
-    ``train_timesteps``, ``eval_returns`` ``[seeds, E, n_components]``, ``eval_timesteps``.
+    evaluations, mean over episodes), ``dense_final`` ``[seeds]`` where every seed has one and, where every
+    seed has diagnostics (MRF), ``lambda``/``similarity`` ``[seeds, T', n_aux]``, ``train_timesteps``,
+    ``eval_returns`` ``[seeds, E, n_components]``, ``eval_timesteps`` and the names.
     """
     arrays: dict[str, np.ndarray] = {}
     for (env_id, method), result in results.items():
@@ -752,29 +796,64 @@ def write_raw(results: dict[tuple[str, str], MethodResult], out: str) -> None:
         arrays[prefix + "seeds"] = np.array(result.seeds)
         arrays[prefix + "timesteps"] = result.timesteps
         arrays[prefix + "curves"] = result.curves
+        if result.dense_final is not None:
+            arrays[prefix + "dense_final"] = result.dense_final
         runs = result.diagnostics
-        if runs:
-            for key, x_key in (
-                ("lambda_", "train_timesteps"),
-                ("similarity", "train_timesteps"),
-                ("eval_returns", "eval_timesteps"),
-            ):
+        if runs and len(runs) == len(result.seeds):
+            for key, x_key in DIAGNOSTIC_SERIES:
                 length = min(len(d[x_key]) for d in runs)
                 arrays[prefix + key.rstrip("_")] = np.stack([d[key][:length] for d in runs])
                 arrays[prefix + x_key] = runs[0][x_key][:length]
-            arrays[prefix + "auxiliary_names"] = runs[0]["auxiliary_names"]
-            arrays[prefix + "component_names"] = runs[0]["component_names"]
+            for key in DIAGNOSTIC_NAMES:
+                arrays[prefix + key] = runs[0][key]
     np.savez_compressed(os.path.join(out, "raw.npz"), **arrays)
 
 
+def read_archive(out: str) -> dict[RunKey, RunRecord]:
+    """
+    The runs archived in ``out/raw.npz`` (``write_raw``), one record per seed; empty without the file.
+
+    A clone of the repository has the committed ``raw.npz`` but not the run folders, so these count as
+    finished: a benchmark resumed on a clean clone adds seeds and methods to the committed ones, and
+    redoes none. Archives written before ``dense_final`` was kept have no dense return.
+    """
+    path = os.path.join(out, "raw.npz")
+    if not os.path.isfile(path):
+        return {}
+    runs = {}
+    with np.load(path) as data:
+        for seeds_key in (key for key in data.files if key.endswith("/seeds")):
+            prefix = seeds_key[: -len("seeds")]
+            env_id, method = prefix.strip("/").split("/")
+            has_diagnostics = prefix + "lambda" in data.files
+            for i, seed in enumerate(data[seeds_key]):
+                diagnostics = None
+                if has_diagnostics:
+                    diagnostics = {key: data[prefix + key.rstrip("_")][i] for key, _ in DIAGNOSTIC_SERIES}
+                    diagnostics |= {key: data[prefix + key] for key in ("train_timesteps", "eval_timesteps")}
+                    diagnostics |= {key: data[prefix + key] for key in DIAGNOSTIC_NAMES}
+                dense = float(data[prefix + "dense_final"][i]) if prefix + "dense_final" in data.files else None
+                runs[(env_id, method, int(seed))] = RunRecord(
+                    data[prefix + "timesteps"], data[prefix + "curves"][i], diagnostics, dense
+                )
+    return runs
+
+
 def aggregate(specs: Sequence[RunSpec], out: str) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """Tables and figures of every finished run of ``specs``, into ``out``."""
+    """
+    Tables and figures of every finished run of ``specs``, into ``out``.
+
+    ``raw.npz`` is rewritten with these runs and every other run it archived (other seeds, methods or envs),
+    so that aggregating a subset never drops what the folder holds.
+    """
     from sb3_mrf.benchmark_plots import plot_all
 
-    results = collect(specs)
+    archive = read_archive(out)
+    runs = collect(specs, archive)
+    results = group_runs(runs)
     rows, lambdas = summarise(results), lambda_rows(results)
     write_tables(rows, lambdas, out)
-    write_raw(results, out)
+    write_raw(group_runs(archive | runs), out)
     plot_all(results, out)
     return rows, lambdas
 
@@ -807,8 +886,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"absent: {note}")
     os.makedirs(out, exist_ok=True)
     if not args.aggregate_only:
-        # Seed-major order, so that an interrupted benchmark has every method on its first seeds
-        todo = sorted((spec for spec in specs if args.force or not is_finished(spec)), key=lambda s: s.seed)
+        archived = read_archive(out)
+        todo = [
+            spec
+            for spec in specs
+            if args.force or not (is_finished(spec) or (spec.env_id, spec.method, spec.seed) in archived)
+        ]
+        todo.sort(key=lambda spec: spec.seed)  # seed-major: an interrupted benchmark has every method's first seeds
         print(f"{len(specs)} runs, {len(specs) - len(todo)} already finished, {len(todo)} to train, {args.jobs} jobs")
         failed = [r for r in run_all(todo, args.jobs, args.force) if r[1] != "done"]
         for spec, status, _ in failed:

@@ -1,6 +1,7 @@
 """The benchmark harness: aggregation, resume, method configs, evaluation on r_o, and one tiny end-to-end run."""
 
 import os
+import shutil
 from pathlib import Path
 
 import gymnasium as gym
@@ -16,15 +17,19 @@ from sb3_mrf import benchmark
 from sb3_mrf.benchmark import (
     DenseReturnCallback,
     EmptyShapingWrapper,
+    RunRecord,
     RunSpec,
     area_under_curve,
     final_window,
+    group_runs,
     iqm_curve_with_ci,
     iqm_with_ci,
     is_finished,
     make_run_spec,
+    read_archive,
     run_one,
     solve_fraction,
+    write_raw,
     write_versions,
 )
 from sb3_mrf.wrappers import SHAPING_INFO_KEY, SummedShapingWrapper
@@ -167,6 +172,65 @@ def test_tiny_random_walk_benchmark_writes_the_table_and_the_figures(tmp_path):
     assert "away" in Path(out, "lambda.md").read_text()
     assert "command: python -m sb3_mrf.benchmark" in Path(out, "versions.txt").read_text()
     assert "RandomWalk-v0/mrf_reg/lambda" in np.load(os.path.join(out, "raw.npz")).files
+
+
+def _mrf_record(seed: int) -> RunRecord:
+    rng = np.random.default_rng(seed)
+    diagnostics = {
+        "train_timesteps": np.array([50, 100, 150]),
+        "lambda_": rng.dirichlet(np.ones(2), size=3),
+        "similarity": rng.uniform(-1, 1, size=(3, 2)),
+        "eval_timesteps": np.array([100, 200]),
+        "eval_returns": rng.normal(size=(2, 3)),
+        "auxiliary_names": np.array(["approach", "away"]),
+        "component_names": np.array(["approach", "away", "target"]),
+    }
+    return RunRecord(np.array([100, 200]), rng.normal(size=2), diagnostics, dense_final=float(seed))
+
+
+def test_the_raw_archive_gives_back_every_run_it_was_written_from(tmp_path):
+    runs = {("RandomWalk-v0", "mrf_reg", seed): _mrf_record(seed) for seed in (0, 3)}
+    runs[("RandomWalk-v0", "dqn", 1)] = RunRecord(np.array([100, 200]), np.array([-1.0, 99.8]))
+    write_raw(group_runs(runs), str(tmp_path))
+    archive = read_archive(str(tmp_path))
+    assert sorted(archive) == sorted(runs)
+    for key, run in runs.items():
+        np.testing.assert_array_equal(archive[key].curve, run.curve)
+        np.testing.assert_array_equal(archive[key].timesteps, run.timesteps)
+        assert archive[key].dense_final == run.dense_final
+        assert (archive[key].diagnostics is None) == (run.diagnostics is None)
+        for name, value in (run.diagnostics or {}).items():
+            np.testing.assert_array_equal(archive[key].diagnostics[name], value)
+    assert read_archive(str(tmp_path / "absent")) == {}
+
+
+def test_grouped_runs_are_in_seed_order_and_cut_to_the_shortest():
+    short = RunRecord(np.array([100]), np.array([5.0]), dense_final=1.0)
+    runs = {("RandomWalk-v0", "dqn", 2): _mrf_record(2), ("RandomWalk-v0", "dqn", 0): short}
+    result = group_runs(runs)[("RandomWalk-v0", "dqn")]
+    assert result.seeds == [0, 2]
+    np.testing.assert_array_equal(result.curves, [[5.0], [runs[("RandomWalk-v0", "dqn", 2)].curve[0]]])
+    np.testing.assert_array_equal(result.dense_final, [1.0, 2.0])
+    runs[("RandomWalk-v0", "dqn", 0)] = RunRecord(np.array([100]), np.array([5.0]))  # one seed without
+    assert group_runs(runs)[("RandomWalk-v0", "dqn")].dense_final is None
+
+
+def test_a_clean_clone_adds_seeds_to_the_committed_archive_and_redoes_none(tmp_path, capsys):
+    out = str(tmp_path / "bench")
+    args = ["--suite", "random_walk", "--methods", "dqn", "--n-timesteps", "200", "--out", out]
+    assert benchmark.main([*args, "--seeds", "1"]) == 0
+    first = np.load(os.path.join(out, "raw.npz"))["RandomWalk-v0/dqn/curves"]
+    shutil.rmtree(os.path.join(out, "runs"))  # what a clone has: raw.npz, not the ignored run folders
+    capsys.readouterr()
+    assert benchmark.main([*args, "--seeds", "2"]) == 0
+    assert "2 runs, 1 already finished, 1 to train" in capsys.readouterr().out
+    raw = np.load(os.path.join(out, "raw.npz"))
+    np.testing.assert_array_equal(raw["RandomWalk-v0/dqn/seeds"], [0, 1])
+    np.testing.assert_array_equal(raw["RandomWalk-v0/dqn/curves"][0], first[0])
+    # aggregating one seed tabulates that seed and keeps the other in the archive
+    assert benchmark.main([*args, "--seeds", "1", "--first-seed", "1", "--aggregate-only"]) == 0
+    assert "| RandomWalk-v0 | dqn | 1 |" in Path(out, "summary.md").read_text()
+    np.testing.assert_array_equal(np.load(os.path.join(out, "raw.npz"))["RandomWalk-v0/dqn/seeds"], [0, 1])
 
 
 def test_versions_keep_every_command_that_trained_into_the_folder(tmp_path):
