@@ -568,7 +568,9 @@ class MethodResult:
     timesteps: np.ndarray  # [T]
     curves: np.ndarray  # [seeds, T]
     diagnostics: list[dict[str, np.ndarray]]
-    dense_final: np.ndarray | None = None  # [seeds], the final return on r_o + sum_i f_i (DenseReturnCallback)
+    # [seeds], the final return on r_o + sum_i f_i (DenseReturnCallback), NaN for a seed without one;
+    # None when no seed has one
+    dense_final: np.ndarray | None = None
 
 
 def load_run(spec: RunSpec) -> RunRecord:
@@ -611,7 +613,7 @@ def group_runs(runs: dict[RunKey, RunRecord]) -> dict[tuple[str, str], MethodRes
             timesteps=group[0][1].timesteps[:length],
             curves=np.stack([run.curve[:length] for _, run in group]),
             diagnostics=[run.diagnostics for _, run in group if run.diagnostics is not None],
-            dense_final=None if None in dense else np.array(dense),
+            dense_final=None if all(d is None for d in dense) else np.array(dense, dtype=np.float64),
         )
     return results
 
@@ -624,7 +626,10 @@ def summarise(results: dict[tuple[str, str], MethodResult]) -> list[dict[str, An
         final_iqm = iqm_with_ci(final)
         auc_iqm = iqm_with_ci(area_under_curve(result.curves))
         threshold = ENVS[env_id].solve_threshold
-        dense = iqm_with_ci(result.dense_final) if result.dense_final is not None else (float("nan"),) * 3
+        # A seed archived before dense_final was kept has none: the dense IQM is over the seeds that do
+        dense_final = np.array([]) if result.dense_final is None else result.dense_final
+        dense_final = dense_final[~np.isnan(dense_final)]
+        dense = iqm_with_ci(dense_final) if len(dense_final) else (float("nan"),) * 3
         rows.append(
             {
                 "env": env_id,
@@ -639,6 +644,7 @@ def summarise(results: dict[tuple[str, str], MethodResult]) -> list[dict[str, An
                 "auc_ci_high": auc_iqm[2],
                 "solved": solve_fraction(final, threshold),
                 "solve_threshold": threshold,
+                "dense_seeds": len(dense_final),
                 "dense_final_iqm": dense[0],
                 "dense_final_ci_low": dense[1],
                 "dense_final_ci_high": dense[2],
@@ -717,9 +723,9 @@ def write_tables(rows: list[dict[str, Any]], lambdas: list[dict[str, Any]], out:
         lines.append("")
         lines.append("Final IQM of the return on r_o + sum_i f_i (Lunar Lander: gymnasium's dense return):")
         lines.append("")
-        lines += ["| env | method | dense final IQM [95% CI] |", "| --- | --- | --- |"]
+        lines += ["| env | method | seeds | dense final IQM [95% CI] |", "| --- | --- | --- | --- |"]
         lines += [
-            f"| {row['env']} | {row['method']} | {row['dense_final_iqm']:.1f} "
+            f"| {row['env']} | {row['method']} | {row['dense_seeds']} | {row['dense_final_iqm']:.1f} "
             f"[{row['dense_final_ci_low']:.1f}, {row['dense_final_ci_high']:.1f}] |"
             for row in rows
             if not np.isnan(row["dense_final_iqm"])
@@ -786,9 +792,9 @@ def write_raw(results: dict[tuple[str, str], MethodResult], out: str) -> None:
     ignores): the archive that ``read_archive`` resumes from.
 
     Keys ``<env>/<method>/<field>``: ``seeds``, ``timesteps``, ``curves`` ``[seeds, T]`` (the zoo's
-    evaluations, mean over episodes), ``dense_final`` ``[seeds]`` where every seed has one and, where every
-    seed has diagnostics (MRF), ``lambda``/``similarity`` ``[seeds, T', n_aux]``, ``train_timesteps``,
-    ``eval_returns`` ``[seeds, E, n_components]``, ``eval_timesteps`` and the names.
+    evaluations, mean over episodes), ``dense_final`` ``[seeds]`` where a seed has one (NaN for the others)
+    and, where every seed has diagnostics (MRF), ``lambda``/``similarity`` ``[seeds, T', n_aux]``,
+    ``train_timesteps``, ``eval_returns`` ``[seeds, E, n_components]``, ``eval_timesteps`` and the names.
     """
     arrays: dict[str, np.ndarray] = {}
     for (env_id, method), result in results.items():
@@ -815,7 +821,7 @@ def read_archive(out: str) -> dict[RunKey, RunRecord]:
 
     A clone of the repository has the committed ``raw.npz`` but not the run folders, so these count as
     finished: a benchmark resumed on a clean clone adds seeds and methods to the committed ones, and
-    redoes none. Archives written before ``dense_final`` was kept have no dense return.
+    redoes none. Archives written before ``dense_final`` was kept have no dense return (``summarise``).
     """
     path = os.path.join(out, "raw.npz")
     if not os.path.isfile(path):
@@ -826,15 +832,16 @@ def read_archive(out: str) -> dict[RunKey, RunRecord]:
             prefix = seeds_key[: -len("seeds")]
             env_id, method = prefix.strip("/").split("/")
             has_diagnostics = prefix + "lambda" in data.files
+            dense = data[prefix + "dense_final"] if prefix + "dense_final" in data.files else None
             for i, seed in enumerate(data[seeds_key]):
                 diagnostics = None
                 if has_diagnostics:
                     diagnostics = {key: data[prefix + key.rstrip("_")][i] for key, _ in DIAGNOSTIC_SERIES}
                     diagnostics |= {key: data[prefix + key] for key in ("train_timesteps", "eval_timesteps")}
                     diagnostics |= {key: data[prefix + key] for key in DIAGNOSTIC_NAMES}
-                dense = float(data[prefix + "dense_final"][i]) if prefix + "dense_final" in data.files else None
+                dense_final = None if dense is None or np.isnan(dense[i]) else float(dense[i])
                 runs[(env_id, method, int(seed))] = RunRecord(
-                    data[prefix + "timesteps"], data[prefix + "curves"][i], diagnostics, dense
+                    data[prefix + "timesteps"], data[prefix + "curves"][i], diagnostics, dense_final
                 )
     return runs
 

@@ -211,8 +211,20 @@ def test_grouped_runs_are_in_seed_order_and_cut_to_the_shortest():
     assert result.seeds == [0, 2]
     np.testing.assert_array_equal(result.curves, [[5.0], [runs[("RandomWalk-v0", "dqn", 2)].curve[0]]])
     np.testing.assert_array_equal(result.dense_final, [1.0, 2.0])
-    runs[("RandomWalk-v0", "dqn", 0)] = RunRecord(np.array([100]), np.array([5.0]))  # one seed without
+    runs[("RandomWalk-v0", "dqn", 0)] = RunRecord(np.array([100]), np.array([5.0]))  # archived before dense_final
+    np.testing.assert_array_equal(group_runs(runs)[("RandomWalk-v0", "dqn")].dense_final, [np.nan, 2.0])
+    del runs[("RandomWalk-v0", "dqn", 2)]
     assert group_runs(runs)[("RandomWalk-v0", "dqn")].dense_final is None
+
+
+def test_the_dense_return_is_tabulated_over_the_seeds_that_have_one(tmp_path):
+    runs = {("LunarLanderContinuousSparse-v3", "sac", seed): _mrf_record(seed) for seed in (0, 1, 2)}
+    runs[("LunarLanderContinuousSparse-v3", "sac", 3)] = RunRecord(np.array([100, 200]), np.array([0.0, 1.0]))
+    [row] = benchmark.summarise(group_runs(runs))
+    assert (row["seeds"], row["dense_seeds"]) == (4, 3)
+    assert row["dense_final_iqm"] == pytest.approx(1.0)  # the IQM of 0, 1, 2
+    write_raw(group_runs(runs), str(tmp_path))
+    assert read_archive(str(tmp_path))[("LunarLanderContinuousSparse-v3", "sac", 3)].dense_final is None
 
 
 def test_a_clean_clone_adds_seeds_to_the_committed_archive_and_redoes_none(tmp_path, capsys):
