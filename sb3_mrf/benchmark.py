@@ -378,8 +378,9 @@ class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
 
     The zoo builds callbacks from yml kwargs, which cannot hold an env: this callback makes its eval env
     from the training env's spec, without the yml's wrappers, so its reward is the registered env's,
-    ``r_o``. Saved arrays: ``train_timesteps``, ``lambda`` ``[T, n_aux]``, ``similarity`` ``[T, n_aux]``,
-    ``eval_timesteps``, ``eval_returns`` ``[E, n_components]``, and the names.
+    ``r_o``, and seeds it with the model's seed, as the zoo seeds its own eval env. Saved arrays:
+    ``train_timesteps``, ``lambda`` ``[T, n_aux]``, ``similarity`` ``[T, n_aux]``, ``eval_timesteps``,
+    ``eval_returns`` ``[E, n_components]``, and the names.
 
     :param log_path: the npz file to write at the end of training
     :param record_freq: record lambda and similarity every ``record_freq`` steps
@@ -402,6 +403,7 @@ class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
         # The id and kwargs only: the spec's recorded wrappers include the zoo's Monitor and env_wrapper
         spec = self.training_env.get_attr("spec")[0]
         self.eval_env = Monitor(gym.make(spec.id, **spec.kwargs))
+        self.eval_env.reset(seed=self.model.seed)  # as the zoo seeds its eval env: reproducible evaluations
         super()._init_callback()
 
     def _on_rollout_start(self) -> None:
@@ -446,7 +448,8 @@ class DenseReturnCallback(BaseCallback):
     For Lunar Lander (sparse), whose four shaping terms sum with ``r_o`` to gymnasium's own reward, this is
     the return that published LunarLanderContinuous numbers use. The eval env is the registered env (by the
     training env's id and kwargs) under ``SummedShapingWrapper``, with the ``Monitor`` on top, so that it
-    records the summed reward. Saved arrays: ``timesteps`` ``[E]``, ``results`` ``[E, episodes]``.
+    records the summed reward, seeded with the model's seed. Saved arrays: ``timesteps`` ``[E]``, ``results``
+    ``[E, episodes]``.
 
     :param log_path: the npz file, rewritten after every evaluation
     :param eval_freq: evaluate every ``eval_freq`` calls of ``env.step``
@@ -464,6 +467,7 @@ class DenseReturnCallback(BaseCallback):
     def _init_callback(self) -> None:
         spec = self.training_env.get_attr("spec")[0]
         self.eval_env = Monitor(SummedShapingWrapper(gym.make(spec.id, **spec.kwargs)))
+        self.eval_env.reset(seed=self.model.seed)  # as the zoo seeds its eval env: reproducible evaluations
 
     def _on_step(self) -> bool:
         if self.n_calls % self.eval_freq == 0:

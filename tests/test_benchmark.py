@@ -13,8 +13,9 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
-from sb3_mrf import benchmark
+from sb3_mrf import MRF, benchmark
 from sb3_mrf.benchmark import (
+    BenchmarkDiagnosticsCallback,
     DenseReturnCallback,
     EmptyShapingWrapper,
     RunRecord,
@@ -261,6 +262,27 @@ def test_final_lambda_is_the_mean_over_the_last_tenth_of_training():
     values = np.concatenate([np.zeros((90, 2)), np.ones((10, 2))])  # [T, n_aux]
     np.testing.assert_allclose(final_window(values), [1.0, 1.0])
     np.testing.assert_allclose(final_window(values[:3]), [0.0, 0.0])  # at least one record
+
+
+@pytest.mark.parametrize(
+    "make_callback, saved",
+    [
+        (lambda path: DenseReturnCallback(path, eval_freq=20, n_eval_episodes=3), "results"),
+        (lambda path: BenchmarkDiagnosticsCallback(path, eval_freq=20, n_eval_episodes=3), "eval_returns"),
+    ],
+    ids=["dense", "components"],
+)
+def test_evaluations_are_the_same_when_the_same_seed_trains_again(tmp_path, make_callback, saved):
+    # Lunar Lander starts every episode with a random push, so an unseeded eval env scores differently
+    def evaluations(seed: int, name: str) -> np.ndarray:
+        path = str(tmp_path / f"{name}.npz")
+        model = MRF("MlpPolicy", "LunarLanderContinuousSparse-v3", learning_starts=100, seed=seed)
+        model.learn(20, callback=make_callback(path))
+        return np.load(path)[saved]
+
+    first = evaluations(0, "first")
+    np.testing.assert_array_equal(first, evaluations(0, "again"))
+    assert not np.array_equal(first, evaluations(1, "other"))
 
 
 def test_dense_return_callback_scores_r_o_plus_the_shaping(tmp_path):
