@@ -159,6 +159,9 @@ SUITES: dict[str, dict[str, tuple[str, ...]]] = {
 ALL_METHODS = ("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *HUNGRY_THIRSTY_LISTS, "dqn", "sac_gsde")
 
 
+RunKey = tuple[str, str, int]  # (env, method, seed)
+
+
 @dataclass
 class RunSpec:
     """One zoo run: ``rl_zoo3 train --algo <algo> -conf <conf> --env <env_id> ... --hyperparams <...>``."""
@@ -183,6 +186,11 @@ class RunSpec:
         if self.hyperparams:
             cmd += ["--hyperparams", *(f"{key}:{value!r}" for key, value in self.hyperparams.items())]
         return cmd
+
+    @property
+    def key(self) -> RunKey:
+        """(env, method, seed): what identifies the run in a folder and in its ``raw.npz`` archive."""
+        return self.env_id, self.method, self.seed
 
     @property
     def run_dir(self) -> str:
@@ -559,9 +567,6 @@ class RunRecord:
     dense_final: float | None = None  # the final return on r_o + sum_i f_i (DenseReturnCallback)
 
 
-RunKey = tuple[str, str, int]  # (env, method, seed)
-
-
 @dataclass
 class MethodResult:
     """The runs of one method on one env, loaded."""
@@ -593,11 +598,10 @@ def collect(specs: Sequence[RunSpec], archive: dict[RunKey, RunRecord] | None = 
     """
     runs = {}
     for spec in specs:
-        key = (spec.env_id, spec.method, spec.seed)
         if is_finished(spec):
-            runs[key] = load_run(spec)
-        elif archive and key in archive:
-            runs[key] = archive[key]
+            runs[spec.key] = load_run(spec)
+        elif archive and spec.key in archive:
+            runs[spec.key] = archive[spec.key]
     return runs
 
 
@@ -835,17 +839,18 @@ def read_archive(out: str) -> dict[RunKey, RunRecord]:
         for seeds_key in (key for key in data.files if key.endswith("/seeds")):
             prefix = seeds_key[: -len("seeds")]
             env_id, method = prefix.strip("/").split("/")
-            has_diagnostics = prefix + "lambda" in data.files
-            dense = data[prefix + "dense_final"] if prefix + "dense_final" in data.files else None
-            for i, seed in enumerate(data[seeds_key]):
+            # Each access of an npz key decompresses it: read every array of the method once
+            fields = {key[len(prefix) :]: data[key] for key in data.files if key.startswith(prefix)}
+            dense = fields.get("dense_final")
+            for i, seed in enumerate(fields["seeds"]):
                 diagnostics = None
-                if has_diagnostics:
-                    diagnostics = {key: data[prefix + key.rstrip("_")][i] for key, _ in DIAGNOSTIC_SERIES}
-                    diagnostics |= {key: data[prefix + key] for key in ("train_timesteps", "eval_timesteps")}
-                    diagnostics |= {key: data[prefix + key] for key in DIAGNOSTIC_NAMES}
+                if "lambda" in fields:
+                    diagnostics = {key: fields[key.rstrip("_")][i] for key, _ in DIAGNOSTIC_SERIES}
+                    diagnostics |= {key: fields[key] for _, key in DIAGNOSTIC_SERIES}
+                    diagnostics |= {key: fields[key] for key in DIAGNOSTIC_NAMES}
                 dense_final = None if dense is None or np.isnan(dense[i]) else float(dense[i])
                 runs[(env_id, method, int(seed))] = RunRecord(
-                    data[prefix + "timesteps"], data[prefix + "curves"][i], diagnostics, dense_final
+                    fields["timesteps"], fields["curves"][i], diagnostics, dense_final
                 )
     return runs
 
@@ -898,11 +903,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.makedirs(out, exist_ok=True)
     if not args.aggregate_only:
         archived = read_archive(out)
-        todo = [
-            spec
-            for spec in specs
-            if args.force or not (is_finished(spec) or (spec.env_id, spec.method, spec.seed) in archived)
-        ]
+        todo = [spec for spec in specs if args.force or not (is_finished(spec) or spec.key in archived)]
         todo.sort(key=lambda spec: spec.seed)  # seed-major: an interrupted benchmark has every method's first seeds
         print(f"{len(specs)} runs, {len(specs) - len(todo)} already finished, {len(todo)} to train, {args.jobs} jobs")
         failed = [r for r in run_all(todo, args.jobs, args.force) if r[1] != "done"]
