@@ -30,7 +30,7 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,6 +40,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_mrf.callbacks import LambdaLoggerCallback
 from sb3_mrf.wrappers import SHAPING_INFO_KEY, SHAPING_NAMES_ATTR, SummedShapingWrapper
@@ -380,6 +381,22 @@ class EmptyShapingWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return obs, reward, terminated, truncated, info
 
 
+def registered_eval_env(
+    training_env: VecEnv, seed: int | None, wrapper: Callable[[gym.Env], gym.Env] | None = None
+) -> Monitor:
+    """
+    A fresh copy of the training env's registered env, by its spec's id and kwargs only (the spec's recorded
+    wrappers include the zoo's ``Monitor`` and ``env_wrapper``), optionally under ``wrapper``, with a
+    ``Monitor`` on top. It is reset once with ``seed``, as the zoo seeds its eval env, so that a run's
+    evaluations repeat.
+    """
+    spec = training_env.get_attr("spec")[0]
+    env = gym.make(spec.id, **spec.kwargs)
+    eval_env = Monitor(wrapper(env) if wrapper else env)
+    eval_env.reset(seed=seed)
+    return eval_env
+
+
 class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
     """
     ``LambdaLoggerCallback`` with its own ``r_o`` eval env, writing what it logs to ``log_path`` (npz).
@@ -408,10 +425,7 @@ class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
         self._saved = False
 
     def _init_callback(self) -> None:
-        # The id and kwargs only: the spec's recorded wrappers include the zoo's Monitor and env_wrapper
-        spec = self.training_env.get_attr("spec")[0]
-        self.eval_env = Monitor(gym.make(spec.id, **spec.kwargs))
-        self.eval_env.reset(seed=self.model.seed)  # as the zoo seeds its eval env: reproducible evaluations
+        self.eval_env = registered_eval_env(self.training_env, self.model.seed)
         super()._init_callback()
 
     def _on_rollout_start(self) -> None:
@@ -473,9 +487,7 @@ class DenseReturnCallback(BaseCallback):
         self._results: list[list[float]] = []
 
     def _init_callback(self) -> None:
-        spec = self.training_env.get_attr("spec")[0]
-        self.eval_env = Monitor(SummedShapingWrapper(gym.make(spec.id, **spec.kwargs)))
-        self.eval_env.reset(seed=self.model.seed)  # as the zoo seeds its eval env: reproducible evaluations
+        self.eval_env = registered_eval_env(self.training_env, self.model.seed, SummedShapingWrapper)
 
     def _on_step(self) -> bool:
         if self.n_calls % self.eval_freq == 0:
