@@ -141,6 +141,7 @@ def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: 
     - ``ent_coef_init``: the initial temperature, learned from there (``ent_coef="auto_<init>"``);
     - ``reg_coef``: weight of Eq. 5's similarity regulariser, which mutes shaping rewards whose action
       gradients disagree with ``Q_o``'s;
+    - ``reg_norm``: its penalty, the paper's ``w^2`` or ``|w|``;
     - ``kl_coef``: weight of Eq. 8's KL term, from the paper's 1 to 100 (how strongly ``pi_o`` distils);
     - ``fusion``: fuse the components' Q-values or their advantages;
     - ``original_reward_auxiliary``: also train a component on ``r_o`` alone;
@@ -164,6 +165,7 @@ def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: 
         "n_critics": trial.suggest_int("n_critics", 2, 4),
         "ent_coef_init": trial.suggest_float("ent_coef_init", 0.01, 1.0, log=True),
         "reg_coef": trial.suggest_float("reg_coef", 1e-3, 10.0, log=True),
+        "reg_norm": trial.suggest_categorical("reg_norm", ["squared", "absolute"]),
         "kl_coef": trial.suggest_float("kl_coef", 1.0, 100.0, log=True),
         "fusion": trial.suggest_categorical("fusion", ["q", "advantage"]),
         "original_reward_auxiliary": trial.suggest_categorical("original_reward_auxiliary", [True, False]),

@@ -152,9 +152,9 @@ def test_learn_logs_the_losses_that_apply(n_shaping: int, fusion: str, original_
     assert th.isfinite(parameter_vector(model)).all()
 
 
-@pytest.mark.parametrize("reg_coef", [0.0, 1.0])
-def test_learn_with_and_without_the_similarity_regulariser(reg_coef: float):
-    model = make_model(make_pendulum(3), reg_coef=reg_coef)
+@pytest.mark.parametrize(("reg_coef", "reg_norm"), [(0.0, "squared"), (1.0, "squared"), (1.0, "absolute")])
+def test_learn_with_and_without_the_similarity_regulariser(reg_coef: float, reg_norm: str):
+    model = make_model(make_pendulum(3), reg_coef=reg_coef, reg_norm=reg_norm)
     before = parameter_vector(model)
     model.learn(150)
     assert np.isfinite(model.logger.name_to_value["train/similarity_loss"])
@@ -261,10 +261,11 @@ def test_lambda_weights_are_empty_without_auxiliary_components():
 
 @pytest.mark.parametrize(("n_shaping", "ent_coef"), [(0, "auto"), (3, "auto"), (3, 0.1)])
 def test_save_load_round_trip_keeps_predict_parameters_and_names(tmp_path, n_shaping: int, ent_coef: str | float):
-    model = make_model(make_pendulum(n_shaping), ent_coef=ent_coef, fusion="advantage")
+    model = make_model(make_pendulum(n_shaping), ent_coef=ent_coef, fusion="advantage", reg_norm="absolute")
     model.learn(150)
     model.save(tmp_path / "mrf")
     loaded = MRF.load(tmp_path / "mrf", env=make_pendulum(n_shaping))
+    assert (loaded.fusion, loaded.reg_norm) == ("advantage", "absolute")
 
     assert loaded.shaping_names == model.shaping_names == tuple(shaping_fns(n_shaping))
     assert loaded.component_names == model.component_names
@@ -492,6 +493,20 @@ def test_n_auxiliary_in_policy_kwargs_raises():
 def test_unknown_fusion_raises():
     with pytest.raises(ValueError, match=re.escape("fusion must be one of ('q', 'advantage'), got 'bogus'")):
         MRF("MlpPolicy", make_pendulum(1), fusion="bogus")
+
+
+def test_unknown_reg_norm_raises():
+    expected = "reg_norm must be one of ('squared', 'absolute') ('squared' is the paper's Eq. 5), got 'l1'"
+    with pytest.raises(ValueError, match=re.escape(expected)):
+        MRF("MlpPolicy", make_pendulum(2), reg_norm="l1")
+
+
+@pytest.mark.parametrize("reg_coef", [-0.5, float("nan"), float("inf")])
+def test_a_negative_or_non_finite_reg_coef_raises(reg_coef):
+    with pytest.raises(
+        ValueError, match=re.escape("reg_coef must be a finite number >= 0 (0 is the paper's basic MRF)")
+    ):
+        MRF("MlpPolicy", make_pendulum(2), reg_coef=reg_coef)
 
 
 @pytest.mark.parametrize("kl_coef", [-1.0, float("nan"), float("inf")])

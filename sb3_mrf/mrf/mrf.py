@@ -18,6 +18,7 @@ from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
 from sb3_mrf.buffers import MultiRewardReplayBuffer, MultiRewardReplayBufferSamples, ShapingInfoError
 from sb3_mrf.mrf.fusion import (
+    REG_NORMS,
     Fusion,
     diagonal_gaussian_kl,
     disagreement_mask,
@@ -137,6 +138,9 @@ class MRF(OffPolicyAlgorithm):
         actions and ``0.5 log |A|`` for Discrete ones
     :param reg_coef: weight of the similarity regulariser of Eq. 5 in the lambda calculator's loss;
         0 is the paper's "basic MRF"
+    :param reg_norm: the regulariser's penalty on the weight ``w_i`` of a component whose action gradient
+        disagrees with ``Q_o``'s: ``"squared"``, the paper's ``w_i^2``, or ``"absolute"``, ``|w_i|``, which keeps
+        pulling a muted component's weight to 0 (an option beyond the paper, see the docs)
     :param kl_coef: weight of Eq. 8's KL term; 1 is the paper's bound, under which the auxiliary policies'
         pull on ``pi_o`` through the KL cancels against their ``log pi_i`` in the bound's second term, so that
         ``pi_o`` follows ``Q_o`` alone. Above 1, ``pi_o`` distils the auxiliary policies that lambda trusts
@@ -184,6 +188,7 @@ class MRF(OffPolicyAlgorithm):
         target_update_interval: int = 1,
         target_entropy: str | float = "auto",
         reg_coef: float = 1.0,
+        reg_norm: str = "squared",
         kl_coef: float = 1.0,
         fusion: str = "q",
         original_reward_auxiliary: bool = False,
@@ -198,6 +203,10 @@ class MRF(OffPolicyAlgorithm):
     ):
         if fusion not in FUSIONS:
             raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
+        if not (math.isfinite(reg_coef) and reg_coef >= 0):
+            raise ValueError(f"reg_coef must be a finite number >= 0 (0 is the paper's basic MRF), got {reg_coef!r}")
+        if reg_norm not in REG_NORMS:
+            raise ValueError(f"reg_norm must be one of {REG_NORMS} ('squared' is the paper's Eq. 5), got {reg_norm!r}")
         if not (math.isfinite(kl_coef) and kl_coef >= 0):
             raise ValueError(f"kl_coef must be a finite number >= 0 (1 is the paper's Eq. 8), got {kl_coef!r}")
         # Before SB3's own check, which would suggest a MultiInputPolicy that MRF does not have.
@@ -236,6 +245,7 @@ class MRF(OffPolicyAlgorithm):
         self.target_entropy = target_entropy
         self.target_update_interval = target_update_interval
         self.reg_coef = reg_coef
+        self.reg_norm = reg_norm
         self.kl_coef = kl_coef
         self.fusion = fusion
         self.original_reward_auxiliary = original_reward_auxiliary
@@ -557,7 +567,7 @@ class MRF(OffPolicyAlgorithm):
             kl_coef=self.kl_coef,
         )  # [B]
         mask = disagreement_mask(mode_grads[:n_aux], mode_grads[-1])  # [m, B]
-        regulariser = similarity_penalty(fusion_at_mode.weights, mask)
+        regulariser = similarity_penalty(fusion_at_mode.weights, mask, norm=self.reg_norm)
         diagnostics = {
             "lambda": fusion_at_mode.confidences.detach().mean(dim=1),
             "similarity": gradient_cosine_similarity(mode_grads[:n_aux], mode_grads[-1]).mean(dim=1),
@@ -599,7 +609,7 @@ class MRF(OffPolicyAlgorithm):
         )  # [B]
         centred = q_values - q_values.mean(dim=-1, keepdim=True)  # [C, B, n]
         mask = disagreement_mask(centred[:n_aux], centred[-1])  # [m, B]
-        regulariser = similarity_penalty(fusion.weights, mask, action_weights=mode_weights)
+        regulariser = similarity_penalty(fusion.weights, mask, action_weights=mode_weights, norm=self.reg_norm)
         diagnostics = {
             "lambda": mode_confidences.detach().mean(dim=1),
             "similarity": gradient_cosine_similarity(centred[:n_aux], centred[-1]).mean(dim=1),
