@@ -154,6 +154,9 @@ def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: 
     :param additional_args: Unused (HER is not supported by MRF)
     :return: The sampled hyperparameters, converted to MRF's keyword arguments
     """
+    from sb3_mrf.mrf.fusion import REG_NORMS
+    from sb3_mrf.mrf.mrf import FUSIONS
+
     params = {
         "one_minus_gamma": trial.suggest_float("one_minus_gamma", 0.0001, 0.03, log=True),
         "learning_rate": trial.suggest_float("learning_rate", 1e-4, 3e-3, log=True),
@@ -165,9 +168,9 @@ def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: 
         "n_critics": trial.suggest_int("n_critics", 2, 4),
         "ent_coef_init": trial.suggest_float("ent_coef_init", 0.01, 1.0, log=True),
         "reg_coef": trial.suggest_float("reg_coef", 1e-3, 10.0, log=True),
-        "reg_norm": trial.suggest_categorical("reg_norm", ["squared", "absolute"]),
+        "reg_norm": trial.suggest_categorical("reg_norm", list(REG_NORMS)),
         "kl_coef": trial.suggest_float("kl_coef", 1.0, 100.0, log=True),
-        "fusion": trial.suggest_categorical("fusion", ["q", "advantage"]),
+        "fusion": trial.suggest_categorical("fusion", list(FUSIONS)),
         "original_reward_auxiliary": trial.suggest_categorical("original_reward_auxiliary", [True, False]),
     }
     # EDAC's diversity term only means something with more than SAC's two critics
