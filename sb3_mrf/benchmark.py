@@ -760,12 +760,23 @@ def write_tables(rows: list[dict[str, Any]], lambdas: list[dict[str, Any]], out:
             f.write("\n".join(lines) + "\n")
 
 
-def write_versions(out: str, argv: Sequence[str]) -> None:
+def git_head() -> str:
+    """The commit checked out in the tree this package runs from ("unknown" outside a git checkout)."""
+    commit = subprocess.run(
+        ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=False, cwd=os.path.dirname(HYPERPARAMS_DIR)
+    ).stdout.strip()
+    return commit or "unknown"
+
+
+def write_versions(out: str, argv: Sequence[str], started_at: str) -> None:
     """
     Append the exact command and the versions of this training invocation to ``out/versions.txt``.
 
     Appended, not overwritten: a folder filled by several commands (``--methods`` added later) keeps the
-    provenance of every run in it.
+    provenance of every run in it. Written once the runs end, so the commit they started from is passed in;
+    the commit at the end is added where it differs (an editable install: each run used the tree as it started).
+
+    :param started_at: ``git_head()`` before the first run
     """
     from importlib.metadata import version
 
@@ -774,12 +785,11 @@ def write_versions(out: str, argv: Sequence[str]) -> None:
     import stable_baselines3
     import torch
 
-    commit = subprocess.run(
-        ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=False, cwd=os.path.dirname(HYPERPARAMS_DIR)
-    ).stdout.strip()
+    ended_at = git_head()
     lines = [
         "command: " + " ".join(["python -m sb3_mrf.benchmark", *argv]),
-        f"git HEAD when this ran (editable install: each run used the tree as it started): {commit or 'unknown'}",
+        f"git HEAD when the runs started: {started_at}",
+        *([f"git HEAD when they ended (commits made while they ran): {ended_at}"] if ended_at != started_at else []),
         f"python: {platform.python_version()}",
         f"platform: {platform.platform()}",
         f"cpu count: {os.cpu_count()}",
@@ -918,10 +928,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         todo = [spec for spec in specs if args.force or not (is_finished(spec) or spec.key in archived)]
         todo.sort(key=lambda spec: spec.seed)  # seed-major: an interrupted benchmark has every method's first seeds
         print(f"{len(specs)} runs, {len(specs) - len(todo)} already finished, {len(todo)} to train, {args.jobs} jobs")
+        started_at = git_head()
         failed = [r for r in run_all(todo, args.jobs, args.force) if r[1] != "done"]
         for spec, status, _ in failed:
             print(f"FAILED {spec.env_id} {spec.method} seed {spec.seed}: {status}, see {spec.folder}/train.log")
-        write_versions(out, argv)
+        write_versions(out, argv, started_at)
     rows, _ = aggregate(specs, out)
     if rows:
         with open(os.path.join(out, "summary.md")) as f:

@@ -22,6 +22,7 @@ from sb3_mrf.benchmark import (
     RunSpec,
     area_under_curve,
     final_window,
+    git_head,
     group_runs,
     iqm_curve_with_ci,
     iqm_with_ci,
@@ -247,8 +248,8 @@ def test_a_clean_clone_adds_seeds_to_the_committed_archive_and_redoes_none(tmp_p
 
 
 def test_versions_keep_every_command_that_trained_into_the_folder(tmp_path):
-    write_versions(str(tmp_path), ["--methods", "sac"])
-    write_versions(str(tmp_path), ["--methods", "dqn"])
+    write_versions(str(tmp_path), ["--methods", "sac"], git_head())
+    write_versions(str(tmp_path), ["--methods", "dqn"], git_head())
     text = Path(tmp_path, "versions.txt").read_text()
     commands = [line for line in text.splitlines() if line.startswith("command:")]
     assert commands == [
@@ -256,6 +257,14 @@ def test_versions_keep_every_command_that_trained_into_the_folder(tmp_path):
         "command: python -m sb3_mrf.benchmark --methods dqn",
     ]
     assert text.count("stable_baselines3: ") == 2
+    assert "when they ended" not in text
+
+
+def test_versions_name_both_commits_when_one_was_made_while_the_runs_went(tmp_path):
+    write_versions(str(tmp_path), ["--methods", "sac"], "0" * 40)
+    text = Path(tmp_path, "versions.txt").read_text()
+    assert f"git HEAD when the runs started: {'0' * 40}\n" in text
+    assert f"git HEAD when they ended (commits made while they ran): {git_head()}\n" in text
 
 
 def test_final_lambda_is_the_mean_over_the_last_tenth_of_training():
