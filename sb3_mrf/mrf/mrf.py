@@ -8,6 +8,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
@@ -36,6 +37,14 @@ from sb3_mrf.mrf.policies import (
     MRFPolicy,
     sample_squashed_gaussian,
     squashed_gaussian_log_prob,
+)
+from sb3_mrf.mrf.transfer import (
+    BEHAVIOURS,
+    TRANSFERS,
+    BehaviourSchedule,
+    Guidance,
+    critic_guidance,
+    guided_distillation_loss,
 )
 from sb3_mrf.wrappers import SHAPING_NAMES_ATTR
 
@@ -100,6 +109,21 @@ def check_observation_space(observation_space: spaces.Space | None) -> None:
         )
 
 
+def guidance_diagnostics(guidance: Guidance, n_auxiliary: int) -> dict[str, th.Tensor]:
+    """
+    What the guide did over a batch: ``guided_fraction``, the share of states pulled towards a guide;
+    ``guide_share`` ``[m]``, each auxiliary's share of those; ``preferred`` ``[m]``, the share of states where
+    ``Q_o`` prefers each auxiliary's action to ``pi_o``'s.
+    """
+    guided = (guidance.weight > 0).to(guidance.weight.dtype)  # [B]
+    guided_per_aux = th.zeros(n_auxiliary, device=guided.device).index_add_(0, guidance.guide, guided)  # [m]
+    return {
+        "guided_fraction": guided.mean(),
+        "guide_share": guided_per_aux / guided.sum().clamp(min=1.0),
+        "preferred": guidance.preferred.mean(dim=1),
+    }
+
+
 class MRF(OffPolicyAlgorithm):
     """
     Multi-Reward Fusion (MRF): one soft actor-critic per shaping reward, and a target policy distilled
@@ -147,6 +171,18 @@ class MRF(OffPolicyAlgorithm):
         (an option beyond the paper, see the docs)
     :param fusion: ``"q"``, the paper's fusion of raw critic values, or ``"advantage"``, the offset- and
         scale-free fusion of advantages (``MRF_SPEC.md``, "A known weakness")
+    :param transfer: how ``pi_o`` learns from the auxiliary policies: ``"paper"``, Eq. 8 alone, or ``"guided"``,
+        Eq. 8 plus critic-guided distillation, a pull ``beta(s) KL(pi_o || pi_g)`` towards the auxiliary policy
+        ``g`` whose action the target critic ``Q_o`` rates highest, only where it rates it above ``pi_o``'s own
+        (beyond the paper, see ``docs/mrf.md``, "Transfer")
+    :param guide_coef: the largest weight ``beta`` of the guided pull
+    :param guide_margin: the preference of ``Q_o`` for the guide's action over ``pi_o``'s, relative to the batch's
+        mean ``|Q_o|``, below which a state is not guided
+    :param behaviour: which policies act in the env during training: ``"target"``, ``pi_o`` alone (the paper), or
+        ``"scheduled"``, segments acted by an auxiliary policy chosen by ``Q_o``'s rating (beyond the paper).
+        ``predict`` always acts with ``pi_o``
+    :param behaviour_kwargs: keyword arguments of ``sb3_mrf.mrf.transfer.BehaviourSchedule`` (``segment_length``,
+        ``initial_share``, ``final_share``, ``anneal_fraction``, ``greedy_fraction``)
     :param original_reward_auxiliary: add one auxiliary component with ``f = 0`` (a second learner of ``r_o``,
         paper Sec. 4.2) that ``pi_o`` can polarise onto
     :param critic_diversity_coef: ``eta`` of EDAC's ensemble-diversity term (An et al. 2021) in the critic
@@ -191,6 +227,11 @@ class MRF(OffPolicyAlgorithm):
         reg_norm: str = "squared",
         kl_coef: float = 1.0,
         fusion: str = "q",
+        transfer: str = "paper",
+        guide_coef: float = 10.0,
+        guide_margin: float = 0.01,
+        behaviour: str = "target",
+        behaviour_kwargs: dict[str, Any] | None = None,
         original_reward_auxiliary: bool = False,
         critic_diversity_coef: float = 0.0,
         stats_window_size: int = 100,
@@ -209,6 +250,13 @@ class MRF(OffPolicyAlgorithm):
             raise ValueError(f"reg_norm must be one of {REG_NORMS} ('squared' is the paper's Eq. 5), got {reg_norm!r}")
         if not (math.isfinite(kl_coef) and kl_coef >= 0):
             raise ValueError(f"kl_coef must be a finite number >= 0 (1 is the paper's Eq. 8), got {kl_coef!r}")
+        if transfer not in TRANSFERS:
+            raise ValueError(f"transfer must be one of {TRANSFERS} ('paper' is Eq. 8 alone), got {transfer!r}")
+        for name, value in (("guide_coef", guide_coef), ("guide_margin", guide_margin)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if behaviour not in BEHAVIOURS:
+            raise ValueError(f"behaviour must be one of {BEHAVIOURS} ('target': pi_o acts alone), got {behaviour!r}")
         # Before SB3's own check, which would suggest a MultiInputPolicy that MRF does not have.
         check_observation_space(getattr(env, "observation_space", None))
         if "n_auxiliary" in (policy_kwargs or {}):
@@ -248,6 +296,13 @@ class MRF(OffPolicyAlgorithm):
         self.reg_norm = reg_norm
         self.kl_coef = kl_coef
         self.fusion = fusion
+        self.transfer = transfer
+        self.guide_coef = guide_coef
+        self.guide_margin = guide_margin
+        self.behaviour = behaviour
+        self.behaviour_kwargs = dict(behaviour_kwargs or {})
+        # Built by `_setup_model`; a loaded model keeps the one it was saved with.
+        self.behaviour_schedule: BehaviourSchedule | None = None
         self.original_reward_auxiliary = original_reward_auxiliary
         self.critic_diversity_coef = critic_diversity_coef
         self.log_ent_coef: th.Tensor | None = None
@@ -347,6 +402,13 @@ class MRF(OffPolicyAlgorithm):
         else:
             self.ent_coef_tensor = th.full((n_components,), float(self.ent_coef), device=self.device)
 
+        # With no auxiliary policy there is nothing to schedule: pi_o acts alone, as under "target".
+        if self.behaviour == "scheduled" and self.n_auxiliary > 0 and self.behaviour_schedule is None:
+            # Seeded from the global generator, which `set_random_seed` has seeded with `seed`.
+            self.behaviour_schedule = BehaviourSchedule(
+                self.n_envs, self.n_auxiliary, seed=int(np.random.randint(2**31)), **self.behaviour_kwargs
+            )
+
     def _create_aliases(self) -> None:
         self.actor = self.policy.actor
         self.critic = self.policy.critic
@@ -366,6 +428,57 @@ class MRF(OffPolicyAlgorithm):
                 f"{len(self.shaping_names)} ({self.shaping_names}). Load a buffer saved by a model with the same "
                 "shaping components."
             )
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        if self.behaviour_schedule is not None and (
+            reset_num_timesteps or self.behaviour_schedule.n_envs != self.n_envs
+        ):
+            # The env was reset (or replaced): every sub-env starts a new segment.
+            self.behaviour_schedule.start_segments(self.n_envs)
+        return result
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """SB3's exploration, with the scheduled component acting in each sub-env under ``behaviour="scheduled"``."""
+        schedule = self.behaviour_schedule
+        if schedule is None or self.num_timesteps < learning_starts:
+            return super()._sample_action(learning_starts, action_noise, n_envs)
+        starting = schedule.segment_starts()
+        if len(starting) > 0:
+            obs_tensor, _ = self.policy.obs_to_tensor(self._last_obs)
+            ratings = self.rate_component_actions(self.policy.features(obs_tensor))[:-1]  # [m, n_envs]
+            schedule.choose(starting, ratings[:, starting].cpu().numpy(), self._current_progress_remaining)
+        with self.policy.acting_as(th.as_tensor(schedule.acting, device=self.device)):
+            return super()._sample_action(learning_starts, action_noise, n_envs)
+
+    def _store_transition(
+        self,
+        replay_buffer: ReplayBuffer,
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray | dict[str, np.ndarray],
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        # `num_timesteps` has already counted this step: the schedule acted if it had reached `learning_starts` before.
+        if self.behaviour_schedule is not None and self.num_timesteps - self.n_envs >= self.learning_starts:
+            self.behaviour_schedule.record_step(dones)
+
+    def dump_logs(self) -> None:
+        if self.behaviour_schedule is not None:
+            for name, share in zip(self.component_names, self.behaviour_schedule.pop_recent_shares(), strict=True):
+                self.logger.record(f"rollout/acting_share/{name}", float(share))
+        super().dump_logs()
 
     def _ent_coefs(self) -> th.Tensor:
         """The temperatures ``alpha_c`` ``[C]``, detached from their optimizer."""
@@ -520,13 +633,16 @@ class MRF(OffPolicyAlgorithm):
 
     def _target_policy_loss(
         self, features: th.Tensor, outputs: PolicyOutputs, ent_coef: th.Tensor
-    ) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor | None, dict[str, th.Tensor]]:
         """
-        Eq. 8, the target policy's bound, and Eq. 5, the similarity regulariser of the lambda calculator.
+        Eq. 8, the target policy's bound, Eq. 5, the similarity regulariser of the lambda calculator, and with
+        ``transfer="guided"`` the guide's pull on ``pi_o`` (``guided_distillation_loss``).
 
         The auxiliary policies and the critics are constants here.
 
-        :return: the bound, the regulariser and the diagnostics (mean lambda and cosine similarity, ``[m]``)
+        :return: the bound, the regulariser, the guided pull (None under ``transfer="paper"``) and the diagnostics
+            (mean lambda and cosine similarity ``[m]``; when guided, the guide's share, the share of states where
+            each auxiliary is preferred ``[m]``, and the guided fraction)
         """
         if isinstance(outputs, CategoricalOutputs):
             return self._categorical_target_policy_loss(features, outputs.log_probs, ent_coef)
@@ -572,7 +688,8 @@ class MRF(OffPolicyAlgorithm):
             "lambda": fusion_at_mode.confidences.detach().mean(dim=1),
             "similarity": gradient_cosine_similarity(mode_grads[:n_aux], mode_grads[-1]).mean(dim=1),
         }
-        return bound.mean(), regulariser, diagnostics
+        guidance_loss = self._guidance(features, outputs, kl_to_aux, diagnostics)
+        return bound.mean(), regulariser, guidance_loss, diagnostics
 
     def _categorical_target_policy_loss(
         self, features: th.Tensor, log_probs: th.Tensor, ent_coef: th.Tensor
@@ -614,7 +731,43 @@ class MRF(OffPolicyAlgorithm):
             "lambda": mode_confidences.detach().mean(dim=1),
             "similarity": gradient_cosine_similarity(centred[:n_aux], centred[-1]).mean(dim=1),
         }
-        return bound.mean(), regulariser, diagnostics
+        guidance_loss = self._guidance(features, CategoricalOutputs(log_probs), kl_to_aux, diagnostics)
+        return bound.mean(), regulariser, guidance_loss, diagnostics
+
+    def _guidance(
+        self, features: th.Tensor, outputs: PolicyOutputs, kl_to_aux: th.Tensor, diagnostics: dict[str, th.Tensor]
+    ) -> th.Tensor | None:
+        """
+        With ``transfer="guided"``, the guide's pull on ``pi_o`` (``guided_distillation_loss``), and its diagnostics
+        added to ``diagnostics``; None under ``transfer="paper"``, which computes none of it.
+
+        :param kl_to_aux: ``KL(pi_o || pi_i)`` ``[m, B]``, differentiable in ``pi_o``
+        """
+        if self.transfer == "paper":
+            return None
+        guidance = critic_guidance(self.rate_component_actions(features, outputs), self.guide_coef, self.guide_margin)
+        diagnostics.update(guidance_diagnostics(guidance, self.n_auxiliary))
+        return guided_distillation_loss(kl_to_aux, guidance)
+
+    def rate_component_actions(self, features: th.Tensor, outputs: PolicyOutputs | None = None) -> th.Tensor:
+        """
+        The target critic's rating of every component's policy at each state: ``Q_o(s, a_c)`` at ``pi_c``'s mode
+        (Discrete: ``E_{a ~ pi_c} Q_o(s, a)``), the guide's and the schedule's measure of worth on ``r_o``.
+
+        :param features: ``[B, F]``
+        :param outputs: the policies' outputs at ``features``, when already computed
+        :return: ``[C, B]``, auxiliaries first and ``pi_o`` last, detached
+        """
+        with th.no_grad():
+            if self.policy.discrete:
+                log_probs = self.actor(features) if outputs is None else outputs.log_probs  # [C, B, n]
+                return (log_probs.exp() * self.critic.min_q(features)[-1]).sum(dim=-1)
+            mean = self.actor(features)[0] if outputs is None else outputs.mean  # [C, B, A]
+            n_components, batch_size = mean.shape[:2]
+            modes = th.tanh(mean).reshape(n_components * batch_size, -1)  # [C * B, A]
+            # Every component's critics at every component's mode; the target's row is Q_o at each mode.
+            q_values = self.critic.min_q(features.repeat(n_components, 1), modes)  # [C, C * B]
+            return q_values[-1].view(n_components, batch_size)
 
     def _temperature_loss(self, expected_log_prob: th.Tensor) -> th.Tensor:
         """
@@ -686,10 +839,15 @@ class MRF(OffPolicyAlgorithm):
                 policy_loss = self._auxiliary_policy_loss(soft_values)
                 losses["actor_loss"].append(policy_loss.item())
                 if self.n_auxiliary > 0:
-                    bound, regulariser, step_diagnostics = self._target_policy_loss(features, outputs, ent_coef)
+                    bound, regulariser, guidance_loss, step_diagnostics = self._target_policy_loss(
+                        features, outputs, ent_coef
+                    )
                     policy_loss = policy_loss + bound + self.reg_coef * regulariser
                     losses["distillation_loss"].append(bound.item())
                     losses["similarity_loss"].append(regulariser.item())
+                    if guidance_loss is not None:
+                        policy_loss = policy_loss + guidance_loss
+                        losses["guidance_loss"].append(guidance_loss.item())
                     for key, value in step_diagnostics.items():
                         diagnostics[key].append(value.cpu().numpy())
             self.actor.optimizer.zero_grad()

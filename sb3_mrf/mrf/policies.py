@@ -389,8 +389,8 @@ class MRFPolicy(BasePolicy):
         self.share_critic_trunk = share_critic_trunk
         self.share_actor_trunk = share_actor_trunk
         self.n_components = n_auxiliary + 1
-        # The component whose policy `predict` acts with: the target policy, but for evaluations.
-        self.acting_component = -1
+        # The component whose policy `predict` acts with: the target policy, but within `acting_as`.
+        self.acting_component: int | th.Tensor = -1
 
         self.features_extractor = self.make_features_extractor()
         features_dim = self.features_extractor.features_dim
@@ -463,22 +463,35 @@ class MRFPolicy(BasePolicy):
         """The flattened, preprocessed observation ``[B, F]`` that every network reads."""
         return self.extract_features(obs, self.features_extractor)
 
-    def component_action(self, obs: PyTorchObs, component: int = -1, deterministic: bool = False) -> th.Tensor:
-        """An action of ``pi_component`` (default: the target policy ``pi_o``); Box actions lie in ``[-1, 1]``."""
+    def component_action(
+        self, obs: PyTorchObs, component: int | th.Tensor = -1, deterministic: bool = False
+    ) -> th.Tensor:
+        """
+        An action of ``pi_component`` (default: the target policy ``pi_o``); Box actions lie in ``[-1, 1]``.
+
+        :param component: one component for the whole batch, or one per sample ``[B]`` (scheduled behaviour)
+        """
+        outputs = self.actor(self.features(obs))  # Box: mean and log std [C, B, A]; Discrete: [C, B, n_actions]
+        # Indexes the component axis: all of it at one component, or sample b at component[b].
+        index = (
+            (component, th.arange(len(component), device=component.device)) if th.is_tensor(component) else component
+        )
         if self.discrete:
-            log_probs = self.actor(self.features(obs))[component]  # [B, n_actions]
+            log_probs = outputs[index]  # [B, n_actions]
             if deterministic:
                 return log_probs.argmax(dim=-1)
             return th.distributions.Categorical(logits=log_probs).sample()
-        mean, log_std = self.actor(self.features(obs))
-        mean, log_std = mean[component], log_std[component]  # [B, A]
+        mean, log_std = outputs[0][index], outputs[1][index]  # [B, A]
         if deterministic:
             return th.tanh(mean)
         return th.tanh(mean + th.exp(log_std) * th.randn_like(mean))
 
     @contextmanager
-    def acting_as(self, component: int) -> Iterator[None]:
-        """Within the block, ``predict`` uses ``pi_component`` instead of ``pi_o`` (to evaluate auxiliary policies)."""
+    def acting_as(self, component: int | th.Tensor) -> Iterator[None]:
+        """
+        Within the block, ``predict`` uses ``pi_component`` instead of ``pi_o``: one component (to evaluate an
+        auxiliary policy), or one per observation of the batch (scheduled behaviour).
+        """
         previous, self.acting_component = self.acting_component, component
         try:
             yield

@@ -1,0 +1,177 @@
+"""How the target policy inherits the auxiliary policies' skills, beyond the paper (docs/mrf.md, "Transfer").
+
+Eq. 8 alone cannot transfer: with ``sum_i lambda_i q_i = Q_o`` its bound is SAC's objective on ``Q_o`` plus a gap
+``E_{a ~ pi_o} KL(lambda || rho) >= 0`` that the lambda calculator drives to zero, and only ``pi_o`` acts. Two
+mechanisms under which ``r_o``'s optimum stays the optimum fix this:
+
+- critic-guided distillation (CUP, Zhang et al. 2022; the Q-filter of Nair et al. 2018): ``pi_o`` is pulled
+  towards an auxiliary policy only where the target critic ``Q_o``, learned on ``r_o`` alone, rates that policy's
+  action above ``pi_o``'s own, and the pull fades as the preference does;
+- scheduled behaviour (SAC-X, Riedmiller et al. 2018): segments of each episode are acted by an auxiliary
+  policy, so that what it can reach enters the shared replay buffer and ``Q_o`` learns its value.
+"""
+
+from typing import NamedTuple
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.utils import LinearSchedule
+
+TRANSFERS = ("paper", "guided")
+BEHAVIOURS = ("target", "scheduled")
+
+
+class Guidance(NamedTuple):
+    """Per state: the guide's index among the auxiliaries, its weight ``beta(s)``, and which are preferred."""
+
+    guide: th.Tensor  # [B], long
+    weight: th.Tensor  # [B], 0 where pi_o is not guided
+    preferred: th.Tensor  # [m, B], float: Q_o prefers auxiliary i's action to pi_o's by more than the margin
+
+
+def critic_guidance(ratings: th.Tensor, coef: float, margin: float) -> Guidance:
+    """
+    The guide and its weight, from the target critic's rating of every component's action.
+
+    The guide is ``g(s) = argmax_i Q_o(s, a_i)`` over the auxiliaries. Its preference over ``pi_o`` is relative to
+    the batch's mean ``|Q_o(s, a_o)|``, so that one ``coef`` and ``margin`` serve any reward scale:
+    ``p(s) = (Q_o(s, a_g) - Q_o(s, a_o)) / mean |Q_o(s, a_o)|``, and ``beta(s) = coef * clip(p(s) - margin, 0, 1)``.
+    ``beta`` is 0 up to the margin (near-identical actions are not "better"), grows with the preference, and falls
+    back to 0 as ``pi_o`` catches up: at ``Q_o``'s optimum nothing pulls.
+
+    :param ratings: ``Q_o(s, a_c)`` for every component ``c``, auxiliaries first and ``pi_o`` last ``[C, B]``
+        (Discrete: ``E_{a ~ pi_c} Q_o(s, a)``); detached
+    :param coef: the largest weight ``beta``
+    :param margin: the relative preference below which a state is not guided
+    """
+    own = ratings[-1]  # [B]
+    scale = own.abs().mean().clamp(min=1e-6)
+    preference = (ratings[:-1] - own) / scale  # [m, B]
+    best_preference, guide = preference.max(dim=0)  # [B], [B]
+    weight = coef * (best_preference - margin).clamp(0.0, 1.0)  # [B]
+    return Guidance(guide, weight, (preference > margin).to(ratings.dtype))
+
+
+def guided_distillation_loss(kl_to_aux: th.Tensor, guidance: Guidance) -> th.Tensor:
+    """
+    The guide's pull on ``pi_o``: ``E_s [beta(s) KL(pi_o(.|s) || pi_g(.|s))]``, added to Eq. 8.
+
+    :param kl_to_aux: ``KL(pi_o || pi_i)`` for every auxiliary ``[m, B]``, differentiable in ``pi_o``
+    """
+    kl_to_guide = kl_to_aux.gather(0, guidance.guide.unsqueeze(0)).squeeze(0)  # [B]
+    return (guidance.weight * kl_to_guide).mean()
+
+
+class BehaviourSchedule:
+    """
+    Which policy acts in each sub-env: ``pi_o`` or an auxiliary policy, chosen afresh every segment.
+
+    A segment is ``segment_length`` steps, or the rest of an episode. At a segment's start the auxiliaries
+    together get the share ``auxiliary_share(progress)``, annealed linearly from ``initial_share`` to
+    ``final_share`` over the first ``anneal_fraction`` of training; ``pi_o`` keeps the rest, at least
+    ``1 - initial_share``. Within the auxiliaries' share, ``greedy_fraction`` goes to the auxiliary whose action
+    the target critic rates highest at the segment's start state, the rest is uniform over the auxiliaries. The
+    rating does not need a policy to have been chosen before, and the uniform part keeps every auxiliary tried
+    while ``Q_o`` has not yet seen the task's reward. ``pi_o`` is left out of the rating: while ``Q_o`` cannot
+    tell the policies apart its argmax is noise, and giving that noise to ``pi_o`` starves the auxiliaries.
+
+    :param n_envs: sub-envs
+    :param n_auxiliary: ``m``
+    :param segment_length: steps per segment
+    :param initial_share: the auxiliaries' share at the start of training
+    :param final_share: their share after annealing
+    :param anneal_fraction: the fraction of training over which the share anneals
+    :param greedy_fraction: the part of the auxiliaries' share given to the best-rated component
+    :param seed: seed of the schedule's own random generator
+    """
+
+    def __init__(
+        self,
+        n_envs: int,
+        n_auxiliary: int,
+        segment_length: int = 100,
+        initial_share: float = 0.5,
+        final_share: float = 0.1,
+        anneal_fraction: float = 0.5,
+        greedy_fraction: float = 0.5,
+        seed: int | None = None,
+    ):
+        if segment_length < 1:
+            raise ValueError(f"segment_length must be at least 1 step, got {segment_length}")
+        for name, value in (("initial_share", initial_share), ("final_share", final_share)):
+            if not 0.0 <= value < 1.0:
+                raise ValueError(f"{name} must lie in [0, 1), so that pi_o keeps a share of the acting; got {value}")
+        if final_share > initial_share:
+            raise ValueError(f"final_share ({final_share}) must not exceed initial_share ({initial_share})")
+        if not 0.0 < anneal_fraction <= 1.0:
+            raise ValueError(f"anneal_fraction must lie in (0, 1], got {anneal_fraction}")
+        if not 0.0 <= greedy_fraction <= 1.0:
+            raise ValueError(f"greedy_fraction must lie in [0, 1], got {greedy_fraction}")
+        self.n_auxiliary = n_auxiliary
+        self.segment_length = segment_length
+        self.initial_share, self.final_share = initial_share, final_share
+        self.anneal_fraction, self.greedy_fraction = anneal_fraction, greedy_fraction
+        self.rng = np.random.default_rng(seed)
+        self.start_segments(n_envs)
+        self.acting_steps = np.zeros(n_auxiliary + 1, dtype=np.int64)  # per component, since training started
+        self._acting_steps_at_last_pop = np.zeros(n_auxiliary + 1, dtype=np.int64)
+
+    @property
+    def n_envs(self) -> int:
+        return len(self.acting)
+
+    def start_segments(self, n_envs: int) -> None:
+        """Every sub-env (of ``n_envs``) starts a new segment at its next step, acted by ``pi_o`` until chosen."""
+        self.acting = np.full(n_envs, self.n_auxiliary)  # the component acting in each sub-env; pi_o is index m
+        self.steps_left = np.zeros(n_envs, dtype=np.int64)  # 0: a new segment starts at the next step
+
+    def auxiliary_share(self, progress_remaining: float) -> float:
+        """The auxiliaries' share of the segments that start now (SB3's ``progress_remaining``: 1 to 0)."""
+        return float(LinearSchedule(self.initial_share, self.final_share, self.anneal_fraction)(progress_remaining))
+
+    def choice_probabilities(self, ratings: np.ndarray, progress_remaining: float) -> np.ndarray:
+        """
+        Each component's probability of acting the next segment.
+
+        :param ratings: the target critic's rating of every auxiliary's action at each start state ``[m, E]``
+        :return: ``[E, C]``, ``pi_o`` last, rows summing to 1
+        """
+        n_starts = ratings.shape[1]
+        share = self.auxiliary_share(progress_remaining)
+        probabilities = np.zeros((n_starts, self.n_auxiliary + 1))
+        probabilities[:, -1] = 1.0 - share
+        probabilities[:, :-1] += share * (1.0 - self.greedy_fraction) / self.n_auxiliary
+        probabilities[np.arange(n_starts), ratings.argmax(axis=0)] += share * self.greedy_fraction
+        return probabilities
+
+    def segment_starts(self) -> np.ndarray:
+        """The sub-envs whose next step starts a segment."""
+        return np.flatnonzero(self.steps_left == 0)
+
+    def choose(self, envs: np.ndarray, ratings: np.ndarray, progress_remaining: float) -> None:
+        """Draw the acting component of each sub-env in ``envs`` from ``choice_probabilities``."""
+        probabilities = self.choice_probabilities(ratings, progress_remaining)  # [E, C]
+        draws = self.rng.random((len(envs), 1))
+        self.acting[envs] = (draws > probabilities.cumsum(axis=1)).sum(axis=1).clip(max=self.n_auxiliary)
+        self.steps_left[envs] = self.segment_length
+
+    def record_step(self, dones: np.ndarray) -> None:
+        """Count one step of every sub-env; an episode's end also ends its segment."""
+        np.add.at(self.acting_steps, self.acting, 1)
+        self.steps_left = np.where(dones, 0, self.steps_left - 1)
+
+    def acting_shares(self) -> np.ndarray:
+        """Each component's share of all acting steps so far ``[C]`` (zeros before the first)."""
+        return shares_of(self.acting_steps)
+
+    def pop_recent_shares(self) -> np.ndarray:
+        """Each component's share of the acting steps since the last call ``[C]`` (zeros if none)."""
+        recent = self.acting_steps - self._acting_steps_at_last_pop
+        self._acting_steps_at_last_pop = self.acting_steps.copy()
+        return shares_of(recent)
+
+
+def shares_of(counts: np.ndarray) -> np.ndarray:
+    """``counts`` as fractions of their sum (zeros when the sum is 0)."""
+    total = counts.sum()
+    return counts / total if total > 0 else np.zeros(len(counts))

@@ -1,0 +1,297 @@
+"""Transfer beyond Eq. 8: critic-guided distillation and scheduled behaviour (docs/mrf.md, "Transfer")."""
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from sb3_mrf import MRF, ShapingRewardWrapper
+from sb3_mrf.mrf.mrf import GaussianOutputs
+from sb3_mrf.mrf.transfer import BehaviourSchedule, critic_guidance, guided_distillation_loss
+
+TINY = dict(policy_kwargs=dict(net_arch=[32]), learning_starts=20, batch_size=32, buffer_size=2_000)
+
+
+class FarGoalChain(gym.Env):
+    """
+    A chain ``0..length`` with a wall at 0: each episode starts at 0, and ``r_o`` is +10 on reaching ``length``,
+    0 otherwise (enough that the goal is worth more to a soft learner than the entropy of staying on).
+
+    The time limit (``length + 10`` steps) makes the goal all but unreachable for a near-uniform policy (it
+    needs at least 25 of 30 steps to go right), while the ``progress`` shaping term's own policy walks there.
+    """
+
+    def __init__(self, length: int = 14):
+        self.length = length
+        self.observation_space = spaces.Box(0.0, 1.0, shape=(length + 1,), dtype=np.float32)
+        self.action_space = spaces.Discrete(2)
+        self.position = 0
+
+    def _obs(self) -> np.ndarray:
+        return np.eye(self.length + 1, dtype=np.float32)[self.position]
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.position = 0
+        return self._obs(), {}
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.position = max(self.position + (1 if int(action) == 1 else -1), 0)
+        reached = self.position == self.length
+        return self._obs(), 10.0 * reached, reached, False, {}
+
+
+def far_goal_env(length: int = 20) -> gym.Env:
+    env = gym.wrappers.TimeLimit(FarGoalChain(length), max_episode_steps=length + 10)
+    # +1 per step towards the goal: its own policy goes straight there, and it is blind to nothing r_o rewards.
+    progress = {"progress": lambda obs, action, next_obs, info: float(next_obs.argmax() - obs.argmax())}
+    return ShapingRewardWrapper(env, progress)
+
+
+def reaches_goal(model: MRF, length: int = 20) -> bool:
+    env = far_goal_env(length)
+    obs, _ = env.reset(seed=0)
+    for _ in range(length + 10):
+        action, _ = model.predict(obs, deterministic=True)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            return reward > 0
+    return False
+
+
+# ------------------------------------------------------------------- the guide
+
+
+def test_guidance_weight_grows_with_the_preference_and_stops_at_the_margin():
+    # Q_o(s, a_o) = -1 at both states: scale 1. Auxiliary 0 is better by 0.5 at state 0 and by 0.005 at state 1.
+    ratings = th.tensor([[-0.5, -0.995], [-2.0, -3.0], [-1.0, -1.0]])  # [C = 3, B = 2]
+    guidance = critic_guidance(ratings, coef=10.0, margin=0.01)
+    assert guidance.guide.tolist() == [0, 0]
+    assert guidance.weight.tolist() == pytest.approx([10.0 * (0.5 - 0.01), 0.0])
+    assert guidance.preferred.tolist() == [[1.0, 0.0], [0.0, 0.0]]
+
+
+def test_guidance_weight_is_capped_at_the_coefficient():
+    ratings = th.tensor([[100.0], [-1.0]])
+    assert critic_guidance(ratings, coef=3.0, margin=0.0).weight.item() == pytest.approx(3.0)
+
+
+def test_guided_pull_is_the_weighted_kl_to_each_states_guide():
+    ratings = th.tensor([[0.0, -2.0], [-2.0, 0.0], [-1.0, -1.0]])  # guide 0 at state 0, guide 1 at state 1
+    kl_to_aux = th.tensor([[1.0, 5.0], [7.0, 2.0]])  # [m, B]
+    guidance = critic_guidance(ratings, coef=1.0, margin=0.0)  # preference 1 at both: weight 1
+    assert guided_distillation_loss(kl_to_aux, guidance).item() == pytest.approx((1.0 + 2.0) / 2)
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    modes=arrays(np.float32, (4, 3, 1), elements=st.floats(-0.875, 0.875, width=32)),
+    best=st.floats(-0.9, 0.9),
+)
+def test_the_guide_is_never_the_auxiliary_whose_action_q_o_rates_lowest(modes, best):
+    """Through ``rate_component_actions`` on a hand-built critic ``Q_o(s, a) = -(a - best)^2`` (the others: 0)."""
+    model = MRF("MlpPolicy", ShapingRewardWrapper(gym.make("Pendulum-v1"), {"a": _zero, "b": _zero, "c": _zero}))
+
+    class HandBuiltCritic:
+        def min_q(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
+            q_target = -((actions[:, 0] - best) ** 2)  # [N]
+            return th.stack([th.zeros_like(q_target)] * 3 + [q_target])  # [C, N]
+
+    model.critic = HandBuiltCritic()
+    mean = th.atanh(th.as_tensor(modes))  # [C, B, A]: pi_c's mode at states b is modes[c, b]
+    outputs = GaussianOutputs(mean, th.zeros_like(mean), mean[-1], mean[-1])
+    ratings = model.rate_component_actions(th.zeros(3, 3), outputs)  # [C, B]
+    expected = -((th.as_tensor(modes)[..., 0] - best) ** 2)
+    gaps = (expected[:-1].unsqueeze(0) - expected[:-1].unsqueeze(1)).abs() + th.eye(3).unsqueeze(-1)
+    assume(bool(gaps.min() > 1e-3))  # a unique best and worst auxiliary at every state
+    th.testing.assert_close(ratings, expected)
+    guide = critic_guidance(ratings, coef=1.0, margin=0.0).guide
+    assert th.equal(guide, expected[:-1].argmax(dim=0))
+    assert not th.any(guide == expected[:-1].argmin(dim=0))
+
+
+def _zero(obs: Any, action: Any, next_obs: Any, info: Any) -> float:
+    return 0.0
+
+
+@pytest.mark.parametrize("env_id", ["RandomWalk-v0", "Pendulum-v1"])
+def test_guided_loss_is_the_paper_loss_where_no_guide_is_preferred(env_id):
+    env = gym.make(env_id)
+    if env_id == "Pendulum-v1":
+        env = ShapingRewardWrapper(env, {"a": _zero, "b": _zero})
+    model = MRF("MlpPolicy", env, transfer="guided", seed=0, **TINY)
+    model.learn(60)
+    # Every auxiliary policy a copy of pi_o: Q_o rates their actions as pi_o's, so no state is guided.
+    with th.no_grad():
+        for parameter in model.actor.parameters():
+            parameter[:-1] = parameter[-1:]
+    data = model.replay_buffer.sample(32)
+    features = model.policy.features(data.observations)
+    ent_coef = model._ent_coefs()
+
+    def losses(transfer: str) -> tuple[th.Tensor, ...]:
+        model.transfer = transfer
+        th.manual_seed(0)
+        _, _, outputs = model._soft_state_values(features, model.critic, ent_coef)
+        return model._target_policy_loss(features, outputs, ent_coef)
+
+    guided_bound, guided_reg, guided_pull, diagnostics = losses("guided")
+    paper_bound, paper_reg, paper_pull, _ = losses("paper")
+    assert paper_pull is None
+    assert guided_pull.item() == 0.0
+    assert diagnostics["guided_fraction"].item() == 0.0
+    assert guided_bound.item() == paper_bound.item()
+    assert guided_reg.item() == paper_reg.item()
+
+
+def test_paper_transfer_computes_no_guide():
+    model = MRF("MlpPolicy", "RandomWalk-v0", seed=0, **TINY).learn(60)
+    assert "guided_fraction" not in model.fusion_stats
+
+
+# ------------------------------------------------------------------- the schedule
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    ratings=arrays(np.float64, (3, 3), elements=st.floats(-100, 100), unique=True),
+    progress=st.floats(0.0, 1.0),
+)
+def test_choice_probabilities_keep_pi_os_share_and_give_the_greedy_part_to_the_best_rated_auxiliary(ratings, progress):
+    schedule = BehaviourSchedule(3, 3, initial_share=0.6, final_share=0.2, anneal_fraction=0.5, greedy_fraction=0.5)
+    probabilities = schedule.choice_probabilities(ratings, progress)  # [E, C]
+    np.testing.assert_allclose(probabilities.sum(axis=1), 1.0)
+    assert np.all(probabilities[:, -1] >= 0.4 - 1e-12)  # pi_o's floor, 1 - initial_share
+    share = schedule.auxiliary_share(progress)
+    uniform = share * 0.5 / 3
+    expected = np.tile([uniform, uniform, uniform, 1.0 - share], (3, 1))
+    expected[np.arange(3), ratings.argmax(axis=0)] += share * 0.5
+    np.testing.assert_allclose(probabilities, expected)
+
+
+def test_auxiliary_share_anneals_linearly_then_stays_at_its_final_value():
+    schedule = BehaviourSchedule(1, 2, initial_share=0.5, final_share=0.1, anneal_fraction=0.5)
+    shares = [schedule.auxiliary_share(progress) for progress in (1.0, 0.75, 0.5, 0.25, 0.0)]
+    assert shares == pytest.approx([0.5, 0.3, 0.1, 0.1, 0.1])
+
+
+def test_choose_draws_each_component_with_its_probability():
+    schedule = BehaviourSchedule(20_000, 2, initial_share=0.5, greedy_fraction=0.5, seed=0)
+    ratings = np.tile([[0.0], [1.0]], (1, 20_000))  # auxiliary 1 rated best everywhere
+    schedule.choose(np.arange(20_000), ratings, progress_remaining=1.0)
+    frequencies = np.bincount(schedule.acting, minlength=3) / 20_000
+    np.testing.assert_allclose(frequencies, [0.125, 0.375, 0.5], atol=0.015)
+
+
+def test_a_segment_lasts_its_length_or_until_the_episode_ends():
+    schedule = BehaviourSchedule(2, 1, segment_length=3, seed=0)
+    assert schedule.segment_starts().tolist() == [0, 1]
+    schedule.choose(np.array([0, 1]), np.zeros((1, 2)), 1.0)
+    schedule.record_step(np.array([False, True]))  # sub-env 1's episode ends
+    assert schedule.segment_starts().tolist() == [1]
+    schedule.record_step(np.array([False, False]))
+    schedule.record_step(np.array([False, False]))
+    assert schedule.segment_starts().tolist() == [0]
+    assert schedule.acting_steps.sum() == 6
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(segment_length=0), "segment_length must be at least 1"),
+        (dict(initial_share=1.0), "initial_share must lie in"),
+        (dict(initial_share=0.2, final_share=0.3), "must not exceed initial_share"),
+        (dict(anneal_fraction=0.0), "anneal_fraction must lie in"),
+        (dict(greedy_fraction=1.5), "greedy_fraction must lie in"),
+    ],
+)
+def test_bad_schedule_settings_are_refused(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        MRF("MlpPolicy", "RandomWalk-v0", behaviour="scheduled", behaviour_kwargs=kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(transfer="cup"), "transfer must be one of"),
+        (dict(behaviour="mixed"), "behaviour must be one of"),
+        (dict(guide_coef=-1.0), "guide_coef must be a finite number"),
+        (dict(guide_margin=float("nan")), "guide_margin must be a finite number"),
+    ],
+)
+def test_bad_transfer_settings_are_refused(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        MRF("MlpPolicy", "RandomWalk-v0", **kwargs)
+
+
+def test_scheduled_behaviour_acts_with_auxiliaries_and_predict_with_pi_o_only(tmp_path):
+    env = gym.make("RandomWalk-v0")
+    model = MRF(
+        "MlpPolicy",
+        env,
+        behaviour="scheduled",
+        behaviour_kwargs=dict(segment_length=2, final_share=0.5),
+        seed=0,
+        **TINY,
+    )
+    model.learn(400)
+    shares = model.behaviour_schedule.acting_shares()
+    assert shares[:-1].sum() > 0.2  # the auxiliaries acted
+    assert shares[-1] >= 0.5  # pi_o's floor, 1 - initial_share, up to the draw
+    assert model.policy.acting_component == -1
+    obs = np.eye(7, dtype=np.float32)[1:6]
+    action, _ = model.predict(obs, deterministic=True)
+    target_mode = model.policy.component_action(model.policy.obs_to_tensor(obs)[0], -1, deterministic=True)
+    np.testing.assert_array_equal(action, target_mode.cpu().numpy())
+
+
+def test_schedule_state_survives_save_and_load(tmp_path):
+    model = MRF("MlpPolicy", "RandomWalk-v0", behaviour="scheduled", seed=0, **TINY).learn(200)
+    model.save(tmp_path / "model")
+    loaded = MRF.load(tmp_path / "model", env=gym.make("RandomWalk-v0"))
+    for attribute in ("acting", "steps_left", "acting_steps"):
+        np.testing.assert_array_equal(
+            getattr(loaded.behaviour_schedule, attribute), getattr(model.behaviour_schedule, attribute)
+        )
+    assert loaded.behaviour_schedule.rng.random() == model.behaviour_schedule.rng.random()
+    assert (loaded.transfer, loaded.behaviour) == ("paper", "scheduled")
+
+
+def test_scheduled_behaviour_with_several_envs():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    env = make_vec_env("RandomWalk-v0", n_envs=3, seed=0)
+    model = MRF("MlpPolicy", env, behaviour="scheduled", transfer="guided", seed=0, **TINY).learn(300)
+    assert model.behaviour_schedule.n_envs == 3
+    # Every sub-env's steps from the first rollout step at or past learning_starts on.
+    sampled_after_warmup = [t for t in range(0, 300, 3) if t >= TINY["learning_starts"]]
+    assert model.behaviour_schedule.acting_steps.sum() == 3 * len(sampled_after_warmup)
+
+
+# ------------------------------------------------------------------- learning
+
+
+@pytest.mark.parametrize("transfer, behaviour, reaches", [("paper", "target", False), ("guided", "scheduled", True)])
+def test_pi_o_finds_a_goal_that_only_an_auxiliary_policy_reaches(transfer, behaviour, reaches):
+    """Only the ``progress`` term's policy finds the goal; with guidance and a schedule, ``pi_o`` inherits it."""
+    model = MRF(
+        "MlpPolicy",
+        far_goal_env(),
+        transfer=transfer,
+        behaviour=behaviour,
+        behaviour_kwargs=dict(segment_length=15),
+        learning_rate=3e-3,
+        gamma=0.95,
+        seed=0,
+        policy_kwargs=dict(net_arch=[32]),
+        learning_starts=100,
+        batch_size=64,
+    )
+    model.learn(3_000)
+    assert reaches_goal(model) is reaches
