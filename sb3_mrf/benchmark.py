@@ -87,6 +87,16 @@ PAPER_BOUND_METHOD = "mrf_reg_kl1"
 # Sec. 4.2's shorter list on Hungry-Thirsty: MRF_5 is r1..r3 and the f = 0 auxiliary. Its MRF_7 (r1..r5 and
 # the f = 0 auxiliary) is the yml's entry as it is, which mrf_reg_adv runs.
 HUNGRY_THIRSTY_LISTS = {"mrf_5": {"distance_shaping": False}}
+# Transfer beyond Eq. 8 (docs/mrf.md, "Transfer"): mrf.yml's entry under the paper's bound (kl_coef 1), with
+# critic-guided distillation and scheduled behaviour each on or off. mrf_paper is the paper's method as it is.
+TRANSFER_METHODS: dict[str, dict[str, str]] = {
+    "mrf_paper": {"transfer": "paper", "behaviour": "target"},
+    "mrf_guided": {"transfer": "guided", "behaviour": "target"},
+    "mrf_scheduled": {"transfer": "paper", "behaviour": "scheduled"},
+    "mrf_transfer": {"transfer": "guided", "behaviour": "scheduled"},
+}
+# What answers "does transfer beat the baselines": the three SAC baselines, the paper, and both mechanisms.
+TRANSFER_SUITE_METHODS = ("sac", "sac_rs", "sac_pbrs", "mrf_paper", "mrf_transfer")
 ENVS: dict[str, EnvSetup] = {
     # Goal: +100 at S_G, -0.1 per step, so any return above 90 reached the goal (the best is 99.8).
     "RandomWalk-v0": EnvSetup(
@@ -96,7 +106,7 @@ ENVS: dict[str, EnvSetup] = {
         solve_threshold=90.0,
         discrete=True,
         potential="sb3_mrf.shaping_sets.random_walk_potential",
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, "dqn"),
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS, "dqn"),
     ),
     # r_o: 1 per step when not hungry, 200 steps. No accepted "solved" level: none is claimed.
     # Sec. 4.2 compares MRF_0 (sac: discrete SAC, no shaping), MRF_5 (mrf_5) and MRF_7 (mrf_reg_adv).
@@ -106,7 +116,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=None,
         discrete=True,
-        methods=("sac", "sac_rs", *MRF_METHODS, *HUNGRY_THIRSTY_LISTS, "dqn"),
+        methods=("sac", "sac_rs", *MRF_METHODS, *HUNGRY_THIRSTY_LISTS, *TRANSFER_METHODS, "dqn"),
         component_lists=HUNGRY_THIRSTY_LISTS,
     ),
     # +100 at the goal minus 0.1 a^2: 90 or more is a goal reached at a small energy cost (issue 5's target).
@@ -116,7 +126,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=90.0,
         discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, "sac_gsde"),
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *TRANSFER_METHODS, "sac_gsde"),
     ),
     # The same task with the zoo's standard id and the speed and approach shaping of sb3_mrf.shaping_sets:
     # the speed term's own policy reaches the goal without exploration noise; the paper's approach and away do not.
@@ -126,7 +136,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=90.0,
         discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, "sac_gsde"),
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *TRANSFER_METHODS, "sac_gsde"),
     ),
     # Sparse r_o: the terminal +-100 and the fuel costs. 50 or more: landed (provisional threshold).
     "LunarLanderContinuousSparse-v3": EnvSetup(
@@ -135,7 +145,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=50.0,
         discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS),
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS),
         dense_return=True,
         small_hyperparams={"learning_starts": 2_000},
     ),
@@ -146,7 +156,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=2500.0,
         discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS),
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS),
         small_hyperparams={"learning_starts": 2_000},
     ),
 }
@@ -156,8 +166,23 @@ SUITES: dict[str, dict[str, tuple[str, ...]]] = {
     "random_walk": {"RandomWalk-v0": ENVS["RandomWalk-v0"].methods},
     # Sec. 4.2 alone: MRF_0, MRF_5, MRF_7
     "hungry_thirsty": {"HungryThirsty-v0": ("sac", "mrf_5", "mrf_reg_adv")},
+    # Transfer against the baselines, on every env that has them (Hungry-Thirsty has no potential: no sac_pbrs)
+    "transfer": {
+        env_id: tuple(method for method in (*TRANSFER_SUITE_METHODS, "dqn") if method in setup.methods)
+        for env_id, setup in ENVS.items()
+    },
 }
-ALL_METHODS = ("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *HUNGRY_THIRSTY_LISTS, "dqn", "sac_gsde")
+ALL_METHODS = (
+    "sac",
+    "sac_rs",
+    "sac_pbrs",
+    *MRF_METHODS,
+    PAPER_BOUND_METHOD,
+    *TRANSFER_METHODS,
+    *HUNGRY_THIRSTY_LISTS,
+    "dqn",
+    "sac_gsde",
+)
 
 
 RunKey = tuple[str, str, int]  # (env, method, seed)
@@ -218,6 +243,9 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
     - ``mrf_reg``: ``mrf.yml``'s ``reg_coef`` (MRF's default 1.0 where the entry sets none), raw-Q fusion.
     - ``mrf_reg_adv``: as ``mrf_reg`` with ``fusion: advantage`` (MRF_SPEC, "A known weakness").
     - ``mrf_reg_kl1``: as ``mrf_reg`` with ``kl_coef: 1``, the paper's Eq. 8, where the entry sets another.
+      These four keep ``transfer: paper`` and ``behaviour: target``, whatever MRF's defaults are.
+    - ``mrf_paper``, ``mrf_guided``, ``mrf_scheduled``, ``mrf_transfer``: ``mrf.yml``'s entry with ``kl_coef: 1``
+      and the ``transfer`` and ``behaviour`` of ``TRANSFER_METHODS``.
     - ``mrf_5`` (Hungry-Thirsty, Sec. 4.2): ``mrf.yml``'s entry unchanged but for the paper's MRF_5
       shaping list (``EnvSetup.component_lists``). The entry as it is, MRF_7, is ``mrf_reg_adv``.
     - ``dqn``: SB3's DQN, ``hyperparams/dqn_original.yml`` (discrete envs).
@@ -263,8 +291,11 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         reg_coef = 0.0 if method == "mrf" else float(entry.get("reg_coef", 1.0))
         fusion = "advantage" if method == "mrf_reg_adv" else "q"
         spec.hyperparams = {"reg_coef": reg_coef, "fusion": fusion, "callback": [diagnostics]}
+        spec.hyperparams.update(TRANSFER_METHODS["mrf_paper"])
         if method == PAPER_BOUND_METHOD:
             spec.hyperparams["kl_coef"] = 1.0
+    elif method in TRANSFER_METHODS:
+        spec.hyperparams = {**TRANSFER_METHODS[method], "kl_coef": 1.0, "callback": [diagnostics]}
     elif method in setup.component_lists:
         spec.hyperparams = {"env_kwargs": setup.component_lists[method], "callback": [diagnostics]}
     elif method in HUNGRY_THIRSTY_LISTS:
