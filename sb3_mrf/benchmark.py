@@ -30,19 +30,18 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_mrf.callbacks import LambdaLoggerCallback
+from sb3_mrf.callbacks import LambdaLoggerCallback, registered_eval_env
+from sb3_mrf.mrf.report import ShapingTermReport
 from sb3_mrf.wrappers import SHAPING_INFO_KEY, SHAPING_NAMES_ATTR, SummedShapingWrapper
 
 HYPERPARAMS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "hyperparams")
@@ -412,22 +411,6 @@ class EmptyShapingWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return obs, reward, terminated, truncated, info
 
 
-def registered_eval_env(
-    training_env: VecEnv, seed: int | None, wrapper: Callable[[gym.Env], gym.Env] | None = None
-) -> Monitor:
-    """
-    A fresh copy of the training env's registered env, by its spec's id and kwargs only (the spec's recorded
-    wrappers include the zoo's ``Monitor`` and ``env_wrapper``), optionally under ``wrapper``, with a
-    ``Monitor`` on top. It is reset once with ``seed``, as the zoo seeds its eval env, so that a run's
-    evaluations repeat.
-    """
-    spec = training_env.get_attr("spec")[0]
-    env = gym.make(spec.id, **spec.kwargs)
-    eval_env = Monitor(wrapper(env) if wrapper else env)
-    eval_env.reset(seed=seed)
-    return eval_env
-
-
 class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
     """
     ``LambdaLoggerCallback`` with its own ``r_o`` eval env, writing what it logs to ``log_path`` (npz).
@@ -436,7 +419,8 @@ class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
     from the training env's spec, without the yml's wrappers, so its reward is the registered env's,
     ``r_o``, and seeds it with the model's seed, as the zoo seeds its own eval env. Saved arrays:
     ``train_timesteps``, ``lambda`` ``[T, n_aux]``, ``similarity`` ``[T, n_aux]``, ``eval_timesteps``,
-    ``eval_returns`` ``[E, n_components]``, and the names.
+    ``eval_returns`` ``[E, n_components]``, the names, and the final shaping report's columns as
+    ``report_<column>`` ``[n_aux]`` (``MRF.shaping_report``).
 
     :param log_path: the npz file to write at the end of training
     :param record_freq: record lambda and similarity every ``record_freq`` steps
@@ -481,6 +465,12 @@ class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
         self._saved = True
         self.evaluate_components()
         n_aux, n_rows = len(self.model.auxiliary_names), len(self._train_rows)
+        report_rows = self.model.shaping_report().rows
+        report = {
+            f"report_{name}": np.array([getattr(row, name) for row in report_rows])
+            for name in (report_field.name for report_field in fields(ShapingTermReport))
+            if name != "name"
+        }
         os.makedirs(os.path.dirname(self.log_path) or ".", exist_ok=True)
         np.savez(
             self.log_path,
@@ -491,7 +481,9 @@ class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
             eval_timesteps=np.array([row[0] for row in self._eval_rows], dtype=np.int64),
             eval_returns=np.array([row[1] for row in self._eval_rows], dtype=np.float64),
             component_names=np.array(self.model.component_names, dtype=str),
+            **report,
         )
+        super()._on_training_end()
 
 
 class DenseReturnCallback(BaseCallback):

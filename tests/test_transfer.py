@@ -285,7 +285,7 @@ def test_pi_o_finds_a_goal_that_only_an_auxiliary_policy_reaches(transfer, behav
         far_goal_env(),
         transfer=transfer,
         behaviour=behaviour,
-        behaviour_kwargs=dict(segment_length=15),
+        behaviour_kwargs=dict(segment_length=30),
         learning_rate=3e-3,
         gamma=0.95,
         seed=0,

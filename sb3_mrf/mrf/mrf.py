@@ -38,6 +38,7 @@ from sb3_mrf.mrf.policies import (
     sample_squashed_gaussian,
     squashed_gaussian_log_prob,
 )
+from sb3_mrf.mrf.report import ShapingReport, evaluate_components, shaping_report
 from sb3_mrf.mrf.transfer import (
     BEHAVIOURS,
     TRANSFERS,
@@ -308,8 +309,10 @@ class MRF(OffPolicyAlgorithm):
         self.log_ent_coef: th.Tensor | None = None
         self.ent_coef_optimizer: th.optim.Adam | None = None
         self.shaping_names: tuple[str, ...] | None = read_shaping_names(self.env) if self.env is not None else None
-        # Per-component diagnostics of the last `train` call, read by LambdaLoggerCallback.
+        # Per-component diagnostics of the last `train` call, read by LambdaLoggerCallback and the shaping report.
         self.fusion_stats: dict[str, np.ndarray] = {}
+        # Each component's last evaluated return on r_o, by name (LambdaLoggerCallback), for the shaping report.
+        self.component_returns: dict[str, float] = {}
 
         if _init_setup_model:
             self._setup_model()
@@ -751,8 +754,12 @@ class MRF(OffPolicyAlgorithm):
 
     def rate_component_actions(self, features: th.Tensor, outputs: PolicyOutputs | None = None) -> th.Tensor:
         """
-        The target critic's rating of every component's policy at each state: ``Q_o(s, a_c)`` at ``pi_c``'s mode
-        (Discrete: ``E_{a ~ pi_c} Q_o(s, a)``), the guide's and the schedule's measure of worth on ``r_o``.
+        The target critic's rating of every component's policy at each state, ``Q_o(s, a_c)`` at ``pi_c``'s mode:
+        the guide's and the schedule's measure of worth on ``r_o``.
+
+        Discrete too is rated at the mode, not at ``E_{a ~ pi_c} Q_o(s, a)`` as the spec reads the discrete case:
+        the expectation counts ``pi_o``'s own exploration against it, so that an auxiliary policy with the same
+        best action but less spread was "preferred" on every state (Random Walk, with ``pi_o`` at 99.8).
 
         :param features: ``[B, F]``
         :param outputs: the policies' outputs at ``features``, when already computed
@@ -761,7 +768,8 @@ class MRF(OffPolicyAlgorithm):
         with th.no_grad():
             if self.policy.discrete:
                 log_probs = self.actor(features) if outputs is None else outputs.log_probs  # [C, B, n]
-                return (log_probs.exp() * self.critic.min_q(features)[-1]).sum(dim=-1)
+                q_target = self.critic.min_q(features)[-1]  # [B, n]
+                return q_target.gather(-1, log_probs.argmax(dim=-1).T).T  # [C, B]
             mean = self.actor(features)[0] if outputs is None else outputs.mean  # [C, B, A]
             n_components, batch_size = mean.shape[:2]
             modes = th.tanh(mean).reshape(n_components * batch_size, -1)  # [C * B, A]
@@ -907,6 +915,20 @@ class MRF(OffPolicyAlgorithm):
                 )
                 confidences = self._fuse(features, mode, self.critic.min_q(features, mode), baseline).confidences
         return confidences.T.cpu().numpy()
+
+    def shaping_report(self, eval_env: GymEnv | None = None, n_eval_episodes: int = 5) -> ShapingReport:
+        """
+        What each shaping term did for ``pi_o``, one row per auxiliary component, with a verdict (``helpful``,
+        ``unused`` or ``adverse``; the thresholds are in ``docs/mrf.md``, "The shaping report"). ``print`` it for a
+        table.
+
+        :param eval_env: an env whose reward is ``r_o``, to evaluate every policy on now; None takes the returns
+            of the last evaluation by ``LambdaLoggerCallback`` (NaN where there was none)
+        :param n_eval_episodes: episodes per policy, with ``eval_env``
+        """
+        if eval_env is not None:
+            self.component_returns = evaluate_components(self, eval_env, n_eval_episodes)
+        return shaping_report(self, self.component_returns)
 
     def learn(
         self: SelfMRF,

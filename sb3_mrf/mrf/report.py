@@ -1,0 +1,123 @@
+"""The shaping report: what each shaping term did for the target policy, measured, with a verdict."""
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.type_aliases import GymEnv
+
+from sb3_mrf.mrf.transfer import critic_guidance
+
+if TYPE_CHECKING:
+    from sb3_mrf.mrf.mrf import MRF
+
+# A term is "adverse" when its critic's action gradient points against Q_o's: mean cosine at most this.
+ADVERSE_SIMILARITY = -0.2
+# A term is "helpful" when not adverse and Q_o prefers its action to pi_o's, or its policy guided pi_o, on at
+# least this share of states, or when its critic's action gradient agrees with Q_o's: mean cosine at least
+# HELPFUL_SIMILARITY. Anything else is "unused": it neither pulls against r_o nor adds anything pi_o uses.
+HELPFUL_SHARE = 0.05
+HELPFUL_SIMILARITY = 0.2
+REPORT_STATES = 1024
+
+
+@dataclass(frozen=True)
+class ShapingTermReport:
+    """
+    One auxiliary component's row of the shaping report.
+
+    :param name: the shaping term (or ``"original"``, the extra ``f = 0`` learner)
+    :param return_on_r_o: its own policy's deterministic return on ``r_o`` (NaN when not evaluated)
+    :param preferred: share of recent replay states where ``Q_o`` prefers its action to ``pi_o``'s
+    :param acting_share: its share of the acting steps (0 unless ``behaviour="scheduled"``)
+    :param guide_share: its share of the guided states in the last ``train`` call (0 unless ``transfer="guided"``)
+    :param mean_lambda: its mean confidence ``lambda_i`` in the last ``train`` call
+    :param similarity: the mean cosine of ``dQ_i/da`` and ``dQ_o/da`` in the last ``train`` call
+    :param verdict: ``"helpful"``, ``"unused"`` or ``"adverse"`` (thresholds above, and in docs/mrf.md)
+    """
+
+    name: str
+    return_on_r_o: float
+    preferred: float
+    acting_share: float
+    guide_share: float
+    mean_lambda: float
+    similarity: float
+    verdict: str
+
+
+@dataclass(frozen=True)
+class ShapingReport:
+    """The shaping report: one row per auxiliary component, and ``pi_o``'s own return on ``r_o``."""
+
+    target_return: float
+    rows: tuple[ShapingTermReport, ...]
+
+    def __str__(self) -> str:
+        header = ("term", "return on r_o", "Q_o prefers", "acting", "guidance", "lambda", "similarity", "verdict")
+        lines = [f"Shaping report (pi_o's return on r_o: {self.target_return:.1f})", " | ".join(header)]
+        for row in self.rows:
+            values = (row.return_on_r_o, row.preferred, row.acting_share, row.guide_share, row.mean_lambda)
+            cells = [row.name, *(f"{value:.2f}" for value in values), f"{row.similarity:+.2f}", row.verdict]
+            lines.append(" | ".join(cells))
+        return "\n".join(lines)
+
+
+def evaluate_components(model: "MRF", eval_env: GymEnv, n_eval_episodes: int = 5) -> dict[str, float]:
+    """Every component's policy, deterministic, on ``eval_env`` (whose reward is ``r_o``): mean return by name."""
+    returns = {}
+    for component, name in enumerate(model.component_names):
+        with model.policy.acting_as(component):
+            returns[name], _ = evaluate_policy(model, eval_env, n_eval_episodes=n_eval_episodes)
+    return {name: float(value) for name, value in returns.items()}
+
+
+def verdict(preferred: float, guide_share: float, similarity: float) -> str:
+    """``"adverse"``, ``"helpful"`` or ``"unused"``, by the thresholds above (NaN similarity: not adverse)."""
+    if similarity <= ADVERSE_SIMILARITY:
+        return "adverse"
+    if max(preferred, guide_share) >= HELPFUL_SHARE or similarity >= HELPFUL_SIMILARITY:
+        return "helpful"
+    return "unused"
+
+
+def preferred_shares(model: "MRF", n_states: int = REPORT_STATES) -> np.ndarray:
+    """The share of replay states where ``Q_o`` prefers each auxiliary's action to ``pi_o``'s ``[m]``."""
+    data = model.replay_buffer.sample(min(n_states, model.replay_buffer.size()), env=model._vec_normalize_env)
+    with th.no_grad():
+        ratings = model.rate_component_actions(model.policy.features(data.observations))  # [C, B]
+    return critic_guidance(ratings, model.guide_coef, model.guide_margin).preferred.mean(dim=1).cpu().numpy()
+
+
+def shaping_report(model: "MRF", component_returns: dict[str, float] | None = None) -> ShapingReport:
+    """
+    Measure every auxiliary component of a trained ``model``: see ``ShapingTermReport``.
+
+    :param component_returns: each component's return on ``r_o``, by name (``LambdaLoggerCallback`` evaluates
+        them); NaN where absent
+    """
+    returns = component_returns or {}
+    n_aux = model.n_auxiliary
+    nan = np.full(n_aux, np.nan)
+    stats = model.fusion_stats
+    schedule = model.behaviour_schedule
+    acting = schedule.acting_shares()[:-1] if schedule is not None else np.zeros(n_aux)
+    guidance = stats.get("guide_share", np.zeros(n_aux))
+    preferred = preferred_shares(model) if model.replay_buffer.size() > 0 else nan
+    rows = tuple(
+        ShapingTermReport(
+            name=name,
+            return_on_r_o=float(returns.get(name, math.nan)),
+            preferred=float(preferred[i]),
+            acting_share=float(acting[i]),
+            guide_share=float(guidance[i]),
+            mean_lambda=float(stats.get("lambda", nan)[i]),
+            similarity=float(stats.get("similarity", nan)[i]),
+            verdict=verdict(float(preferred[i]), float(guidance[i]), float(stats.get("similarity", nan)[i])),
+        )
+        for i, name in enumerate(model.auxiliary_names)
+    )
+    return ShapingReport(float(returns.get("target", math.nan)), rows)
