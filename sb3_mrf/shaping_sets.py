@@ -168,6 +168,60 @@ def hopper_potential(obs: np.ndarray) -> float:
     return -10.0 * abs(float(obs[1]))
 
 
+# Exploration as a shaping term
+
+
+class StateVisitCounts:
+    """
+    ``beta / sqrt(N(s'))``, with ``N(s')`` the visits to the reached state so far, this one included.
+
+    A state is keyed by its observation's bytes: exact for one-hot and other discrete observations. With
+    ``bin_size`` the observation is discretised first, ``floor(obs / bin_size)``, for Box observations. The
+    counts live in this object, one table per env instance (so per sub-env of a vector env), and grow over
+    the whole of training: the reward is non-stationary by design, and falls as states become familiar.
+
+    :param beta: the bonus of a state never seen before
+    :param bin_size: the width of a discretisation cell, or None to key the observation as it is
+    """
+
+    def __init__(self, beta: float = 1.0, bin_size: float | None = None):
+        if not beta > 0:
+            raise ValueError(f"beta must be positive, got {beta!r}")
+        if bin_size is not None and not bin_size > 0:
+            raise ValueError(f"bin_size must be positive (or None for discrete observations), got {bin_size!r}")
+        self.beta = beta
+        self.bin_size = bin_size
+        self.counts: dict[bytes, int] = {}
+
+    def key(self, obs: np.ndarray) -> bytes:
+        """The hashable state of ``obs``."""
+        obs = np.asarray(obs)
+        return (np.floor(obs / self.bin_size).astype(np.int64) if self.bin_size else obs).tobytes()
+
+    def __call__(self, obs: Any, action: Any, next_obs: np.ndarray, info: dict[str, Any]) -> float:
+        key = self.key(next_obs)
+        self.counts[key] = self.counts.get(key, 0) + 1
+        return self.beta / np.sqrt(self.counts[key])
+
+
+class CountNoveltyShaping(ShapingRewardWrapper):
+    """
+    Append a count-based novelty term, ``novelty = beta / sqrt(N(s'))`` (``StateVisitCounts``), to any env.
+
+    MRF's answer to exploration: its auxiliary policy seeks unfamiliar states, and with
+    ``behaviour="scheduled"`` it explores for ``pi_o`` while ``pi_o`` still learns ``r_o`` alone. The term is
+    non-stationary (it fades as states are visited), so no fixed policy is optimal for it.
+
+    :param env: the environment to wrap (with hashable observations, or Box ones and ``bin_size``)
+    :param beta: the bonus of a state never seen before
+    :param bin_size: the width of a discretisation cell for Box observations (None: key the observation as is)
+    """
+
+    def __init__(self, env: gym.Env, beta: float = 1.0, bin_size: float | None = None):
+        gym.utils.RecordConstructorArgs.__init__(self, beta=beta, bin_size=bin_size)
+        super().__init__(env, {"novelty": StateVisitCounts(beta, bin_size)})
+
+
 # Shipped discrete envs, for the potential baseline
 
 

@@ -333,3 +333,29 @@ def test_env_checkers_pass_on_wrapped_pendulum(wrap):
     sb3_check_env(wrap(gym.make("Pendulum-v1")))
     # Also recreates the env from its spec, which needs the wrappers to record their constructor arguments
     gym_check_env(wrap(gym.make("Pendulum-v1")), skip_render_check=True)
+
+
+def test_count_novelty_is_beta_over_the_root_of_the_visits_to_the_reached_state():
+    from sb3_mrf.shaping_sets import CountNoveltyShaping
+
+    env = CountNoveltyShaping(gym.make("RandomWalk-v0"), beta=2.0)
+    assert env.get_wrapper_attr("shaping_names")[-1] == "novelty"
+    env.reset(seed=0)
+    novelty = [env.step(step_action)[4]["shaping_rewards"][-1] for step_action in (1, 0, 1, 0)]  # 4, 3, 4, 3
+    np.testing.assert_allclose(novelty, [2.0, 2.0, 2.0 / np.sqrt(2), 2.0 / np.sqrt(2)], rtol=1e-6)
+
+
+def test_count_novelty_discretises_box_observations_with_a_bin_size():
+    from sb3_mrf.shaping_sets import StateVisitCounts
+
+    counts = StateVisitCounts(beta=1.0, bin_size=0.5)
+    rewards = [counts(None, None, np.array([x], dtype=np.float32), {}) for x in (0.1, 0.4, 0.6, -0.1)]
+    np.testing.assert_allclose(rewards, [1.0, 1.0 / np.sqrt(2), 1.0, 1.0])
+
+
+@pytest.mark.parametrize("kwargs, message", [(dict(beta=0.0), "beta must be positive"), (dict(bin_size=-1.0), "bin_size")])
+def test_count_novelty_rejects_bad_settings(kwargs, message):
+    from sb3_mrf.shaping_sets import StateVisitCounts
+
+    with pytest.raises(ValueError, match=message):
+        StateVisitCounts(**kwargs)

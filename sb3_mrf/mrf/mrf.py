@@ -41,6 +41,7 @@ from sb3_mrf.mrf.policies import (
 from sb3_mrf.mrf.report import ShapingReport, evaluate_components, shaping_report
 from sb3_mrf.mrf.transfer import (
     BEHAVIOURS,
+    TARGET_BOOTSTRAPS,
     TRANSFERS,
     BehaviourSchedule,
     Guidance,
@@ -184,6 +185,9 @@ class MRF(OffPolicyAlgorithm):
         ``predict`` always acts with ``pi_o``
     :param behaviour_kwargs: keyword arguments of ``sb3_mrf.mrf.transfer.BehaviourSchedule`` (``segment_length``,
         ``initial_share``, ``final_share``, ``anneal_fraction``, ``greedy_fraction``)
+    :param target_bootstrap: the target critic's bootstrap in Eq. 6: ``"own"``, SAC's ``pi_o``'s soft value, or
+        ``"best"``, the best of that and ``Q_o`` at each auxiliary policy's mode, so that ``Q_o`` learns the value of
+        what an auxiliary policy reaches (beyond the paper, see ``docs/mrf.md``, "Transfer")
     :param original_reward_auxiliary: add one auxiliary component with ``f = 0`` (a second learner of ``r_o``,
         paper Sec. 4.2) that ``pi_o`` can polarise onto
     :param critic_diversity_coef: ``eta`` of EDAC's ensemble-diversity term (An et al. 2021) in the critic
@@ -233,6 +237,7 @@ class MRF(OffPolicyAlgorithm):
         guide_margin: float = 0.01,
         behaviour: str = "target",
         behaviour_kwargs: dict[str, Any] | None = None,
+        target_bootstrap: str = "own",
         original_reward_auxiliary: bool = False,
         critic_diversity_coef: float = 0.0,
         stats_window_size: int = 100,
@@ -256,6 +261,10 @@ class MRF(OffPolicyAlgorithm):
         for name, value in (("guide_coef", guide_coef), ("guide_margin", guide_margin)):
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if target_bootstrap not in TARGET_BOOTSTRAPS:
+            raise ValueError(
+                f"target_bootstrap must be one of {TARGET_BOOTSTRAPS} ('own' is SAC's, Eq. 6), got {target_bootstrap!r}"
+            )
         if behaviour not in BEHAVIOURS:
             raise ValueError(f"behaviour must be one of {BEHAVIOURS} ('target': pi_o acts alone), got {behaviour!r}")
         # Before SB3's own check, which would suggest a MultiInputPolicy that MRF does not have.
@@ -302,6 +311,7 @@ class MRF(OffPolicyAlgorithm):
         self.guide_margin = guide_margin
         self.behaviour = behaviour
         self.behaviour_kwargs = dict(behaviour_kwargs or {})
+        self.target_bootstrap = target_bootstrap
         # Built by `_setup_model`; a loaded model keeps the one it was saved with.
         self.behaviour_schedule: BehaviourSchedule | None = None
         self.original_reward_auxiliary = original_reward_auxiliary
@@ -524,13 +534,17 @@ class MRF(OffPolicyAlgorithm):
         Eq. 6 for every component and ensemble member, in one batched pass, plus EDAC's diversity term.
 
         ``y_c = r_c + gamma (1 - d) (min_k Qbar_{c,k}(s', a') - alpha_c log pi_c(a'|s'))``, ``a' ~ pi_c(.|s')``;
-        ``d`` is termination only (time-limit truncations bootstrap, as in SB3).
+        ``d`` is termination only (time-limit truncations bootstrap, as in SB3). With ``target_bootstrap="best"``
+        the target component bootstraps from the best of ``pi_o``'s soft value and ``Qbar_o`` at each auxiliary
+        policy's mode (``_best_policy_bootstrap``).
 
         :return: the critic loss, and the diversity term when it is on
         """
         n_comp, n_crit = self.policy.n_components, self.policy.n_critics
         with th.no_grad():
-            next_soft_values, _, _ = self._soft_state_values(next_features, self.critic_target, ent_coef)  # [C, B]
+            next_soft_values, _, next_outputs = self._soft_state_values(next_features, self.critic_target, ent_coef)
+            if self.target_bootstrap == "best" and self.n_auxiliary > 0:
+                next_soft_values[-1] = self._best_policy_bootstrap(next_features, next_outputs, next_soft_values[-1])
             target_q = self._component_rewards(data) + (1 - data.dones.T) * self.gamma * next_soft_values  # [C, B]
 
         actions = data.actions  # [B, A] (Discrete: the action index [B, 1])
@@ -549,6 +563,25 @@ class MRF(OffPolicyAlgorithm):
             return critic_loss, None
         diversity = self._ensemble_diversity(current_q, actions)
         return critic_loss + self.critic_diversity_coef * diversity, diversity
+
+    def _best_policy_bootstrap(
+        self, next_features: th.Tensor, next_outputs: PolicyOutputs, target_soft_value: th.Tensor
+    ) -> th.Tensor:
+        """
+        ``max(V_o(s'), max_i Qbar_o(s', a_i'))``, ``a_i'`` auxiliary ``i``'s mode at ``s'``: the target critic's
+        bootstrap over the set of policies (generalised policy improvement, Barreto et al. 2017; the max over
+        oracles of MAMBA, Cheng et al. 2020), beyond the paper.
+
+        SAC's own bootstrap evaluates ``pi_o`` alone, so a goal that only an auxiliary policy reaches raises
+        ``Q_o`` one step before it and no further: ``Q_o`` can then never rate that policy's earlier actions, and
+        the guide cannot follow it. Over the set, ``Q_o`` is the value on ``r_o`` of acting by the best policy at
+        every step, which is at most the optimal value, and once ``pi_o`` is the best it is SAC's bootstrap again.
+
+        :param target_soft_value: ``pi_o``'s soft value at ``s'`` under the target critics ``[B]``
+        :return: ``[B]``
+        """
+        ratings = self.rate_component_actions(next_features, next_outputs, self.critic_target)  # [C, B]
+        return th.maximum(target_soft_value, ratings[:-1].max(dim=0).values)
 
     @staticmethod
     def _ensemble_diversity(q_values: th.Tensor, actions: th.Tensor) -> th.Tensor:
@@ -752,7 +785,9 @@ class MRF(OffPolicyAlgorithm):
         diagnostics.update(guidance_diagnostics(guidance, self.n_auxiliary))
         return guided_distillation_loss(kl_to_aux, guidance)
 
-    def rate_component_actions(self, features: th.Tensor, outputs: PolicyOutputs | None = None) -> th.Tensor:
+    def rate_component_actions(
+        self, features: th.Tensor, outputs: PolicyOutputs | None = None, critic: ComponentCritics | None = None
+    ) -> th.Tensor:
         """
         The target critic's rating of every component's policy at each state, ``Q_o(s, a_c)`` at ``pi_c``'s mode:
         the guide's and the schedule's measure of worth on ``r_o``.
@@ -763,18 +798,20 @@ class MRF(OffPolicyAlgorithm):
 
         :param features: ``[B, F]``
         :param outputs: the policies' outputs at ``features``, when already computed
+        :param critic: the critics to rate with (default: ``self.critic``; the bootstrap uses the target critics)
         :return: ``[C, B]``, auxiliaries first and ``pi_o`` last, detached
         """
+        critic = self.critic if critic is None else critic
         with th.no_grad():
             if self.policy.discrete:
                 log_probs = self.actor(features) if outputs is None else outputs.log_probs  # [C, B, n]
-                q_target = self.critic.min_q(features)[-1]  # [B, n]
+                q_target = critic.min_q(features)[-1]  # [B, n]
                 return q_target.gather(-1, log_probs.argmax(dim=-1).T).T  # [C, B]
             mean = self.actor(features)[0] if outputs is None else outputs.mean  # [C, B, A]
             n_components, batch_size = mean.shape[:2]
             modes = th.tanh(mean).reshape(n_components * batch_size, -1)  # [C * B, A]
             # Every component's critics at every component's mode; the target's row is Q_o at each mode.
-            q_values = self.critic.min_q(features.repeat(n_components, 1), modes)  # [C, C * B]
+            q_values = critic.min_q(features.repeat(n_components, 1), modes)  # [C, C * B]
             return q_values[-1].view(n_components, batch_size)
 
     def _temperature_loss(self, expected_log_prob: th.Tensor) -> th.Tensor:

@@ -19,6 +19,7 @@ from stable_baselines3.common.utils import LinearSchedule
 
 TRANSFERS = ("paper", "guided")
 BEHAVIOURS = ("target", "scheduled")
+TARGET_BOOTSTRAPS = ("own", "best")
 
 
 class Guidance(NamedTuple):
