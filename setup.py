@@ -6,7 +6,8 @@
   the RL Zoo. In an editable install they go into the editable wheel itself (``install_lib``), as
   setuptools throws ``build_lib`` away there.
 - the top-level ``hyperparams/*.yml`` inside the package, as ``sb3_mrf/hyperparams/``, where
-  ``sb3_mrf.zoo`` finds its default config in a wheel. An editable install reads the checkout's.
+  ``sb3_mrf.zoo.config_path`` finds them in a wheel (the zoo's default config, the benchmark's methods).
+  An editable install reads the checkout's.
 
 MANIFEST.in lists the same files, so that a wheel built from the sdist has them too.
 """

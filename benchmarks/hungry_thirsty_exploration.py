@@ -16,7 +16,6 @@ tenth of training. Learners:
 """
 
 import argparse
-import os
 from typing import Any
 
 import gymnasium as gym
@@ -25,9 +24,10 @@ from stable_baselines3 import DQN
 
 import sb3_mrf  # noqa: F401  (registers HungryThirsty-v0)
 from sb3_mrf import MRF
-from sb3_mrf.benchmark import HYPERPARAMS_DIR, EmptyShapingWrapper, read_zoo_entry
+from sb3_mrf.benchmark import EmptyShapingWrapper, read_zoo_entry
 from sb3_mrf.envs.hungry_thirsty import SIZE
 from sb3_mrf.wrappers import SummedShapingWrapper
+from sb3_mrf.zoo import config_path
 
 ENV_ID = "HungryThirsty-v0"
 N_CELLS = SIZE * SIZE
@@ -115,7 +115,7 @@ def deep_learning(learner: str, shaping: str | None, seed: int, n_steps: int) ->
     """
     counter, summed = make_env(shaping)
     env = EmptyShapingWrapper(summed)  # MRF with n = 0 learns on the summed reward alone
-    entry = read_zoo_entry(os.path.join(HYPERPARAMS_DIR, "mrf.yml"), ENV_ID)
+    entry = read_zoo_entry(config_path("mrf.yml"), ENV_ID)
     settings = {key: entry[key] for key in SHARED_SETTINGS} | {"seed": seed}
     settings["policy_kwargs"] = eval(settings["policy_kwargs"])  # a string in zoo ymls, which the zoo evals too
     if learner == "dqn":

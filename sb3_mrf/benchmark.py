@@ -44,8 +44,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_mrf.callbacks import LambdaLoggerCallback
 from sb3_mrf.wrappers import SHAPING_INFO_KEY, SHAPING_NAMES_ATTR, SummedShapingWrapper
-
-HYPERPARAMS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "hyperparams")
+from sb3_mrf.zoo import config_path
 
 # ---------------------------------------------------------------- what is run
 
@@ -230,7 +229,7 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         method=method,
         seed=seed,
         algo="mrf",
-        conf=os.path.join(HYPERPARAMS_DIR, "mrf.yml"),
+        conf=config_path("mrf.yml"),
         n_timesteps=setup.budgets[budget],
         eval_freq=setup.eval_freq[budget],
         eval_episodes=setup.eval_episodes,
@@ -245,7 +244,7 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
     }
     sac_confs = {"sac": "sac_original.yml", "sac_rs": "sac_shaping.yml", "sac_pbrs": "sac_potential.yml"}
     if method in sac_confs and not setup.discrete:
-        spec.algo, spec.conf = "sac", os.path.join(HYPERPARAMS_DIR, sac_confs[method])
+        spec.algo, spec.conf = "sac", config_path(sac_confs[method])
     elif method in sac_confs:
         wrappers: list[Any] = []
         if method == "sac_rs":
@@ -272,9 +271,9 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
     elif method == "dqn":
         if not setup.discrete:
             raise ValueError(f"dqn needs Discrete actions, {env_id} has Box actions")
-        spec.algo, spec.conf = "dqn", os.path.join(HYPERPARAMS_DIR, "dqn_original.yml")
+        spec.algo, spec.conf = "dqn", config_path("dqn_original.yml")
     elif method == "sac_gsde":
-        spec.algo, spec.conf = "sac", os.path.join(HYPERPARAMS_DIR, "sac_gsde.yml")
+        spec.algo, spec.conf = "sac", config_path("sac_gsde.yml")
     else:
         raise ValueError(f"unknown method {method!r}, expected one of {ALL_METHODS}")
     if setup.dense_return:
@@ -762,8 +761,9 @@ def write_tables(rows: list[dict[str, Any]], lambdas: list[dict[str, Any]], out:
 
 def git_head() -> str:
     """The commit checked out in the tree this package runs from ("unknown" outside a git checkout)."""
+    package_dir = os.path.dirname(os.path.abspath(__file__))
     commit = subprocess.run(
-        ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=False, cwd=os.path.dirname(HYPERPARAMS_DIR)
+        ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=False, cwd=package_dir
     ).stdout.strip()
     return commit or "unknown"
 

@@ -21,28 +21,36 @@ from typing import Any
 
 ALGO_NAME = "mrf"
 
-# Where the default config lives: inside the package in a wheel (copied there by setup.py's build_py),
+# Where the shipped configs live: inside the package in a wheel (copied there by setup.py's build_py),
 # at the repository root in a checkout or an editable install.
 _PACKAGE_DIR = Path(__file__).resolve().parent
-_CONFIG_CANDIDATES = (
-    _PACKAGE_DIR / "hyperparams" / f"{ALGO_NAME}.yml",
-    _PACKAGE_DIR.parent / "hyperparams" / f"{ALGO_NAME}.yml",
-)
+_CONFIG_DIRS = (_PACKAGE_DIR / "hyperparams", _PACKAGE_DIR.parent / "hyperparams")
+
+
+def config_path(name: str) -> str:
+    """
+    One of this project's shipped RL Zoo configs, ``hyperparams/<name>``, wherever the package runs from.
+
+    What every user of the shipped configs calls (``--algo mrf``'s default, the benchmark's methods).
+
+    :param name: The file name, e.g. ``"mrf.yml"`` or ``"sac_original.yml"``
+    :return: Path of the packaged copy in an installed wheel, else of the checkout's top-level file
+    """
+    for directory in _CONFIG_DIRS:
+        if (directory / name).is_file():
+            return str(directory / name)
+    raise FileNotFoundError(
+        f"sb3-mrf's hyperparams/{name} is missing (looked in {[str(d) for d in _CONFIG_DIRS]}); reinstall sb3-mrf."
+    )
 
 
 def default_config_path() -> str:
     """
     The default ``--conf-file`` of ``--algo mrf``: this project's ``hyperparams/mrf.yml``.
 
-    :return: Path of the packaged copy in an installed wheel, else of the checkout's top-level file
+    :return: Its path, from ``config_path``
     """
-    for candidate in _CONFIG_CANDIDATES:
-        if candidate.is_file():
-            return str(candidate)
-    raise FileNotFoundError(
-        f"sb3-mrf's hyperparams/{ALGO_NAME}.yml is missing (looked at {[str(c) for c in _CONFIG_CANDIDATES]}); "
-        f"reinstall sb3-mrf or pass --conf-file."
-    )
+    return config_path(f"{ALGO_NAME}.yml")
 
 
 class MRFEnjoyLoader:

@@ -3,7 +3,7 @@
 Most tests run the real ``rl_zoo3`` entry point in a subprocess, as a user would, in the interpreter
 running pytest, where sb3-mrf must be installed (``pip install -e .``): that is what puts the start-up
 hook in place. The install tests build regular, editable and sdist-built installs in throw-away
-venvs and check the hook files land in site-packages.
+venvs and check the hook files land in site-packages, and that the benchmark runs from a wheel.
 """
 
 import importlib.metadata
@@ -14,6 +14,7 @@ import subprocess
 import sys
 import sysconfig
 import textwrap
+import zipfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -334,7 +335,8 @@ def test_two_workers_share_one_journal_file_study(tmp_path):
 
 # ---------------------------------------------------------------- installs
 # Each builds in a throw-away venv that borrows this interpreter's packages (pip, setuptools, torch, the zoo)
-# through a path-only .pth, so no download is needed and it takes seconds.
+# through a path-only .pth, so no download is needed and it takes seconds. site runs no .pth file of a folder
+# added that way, so this interpreter's own sb3_mrf (an editable install's finder) and hook stay out of it.
 
 needs_build_tools = pytest.mark.skipif(
     importlib.util.find_spec("pip") is None or shutil.which("git") is None,
@@ -430,3 +432,30 @@ def test_editable_install_ships_hook_and_reads_the_checkout_hyperparams(tmp_path
     python = _venv_with_our_deps(tmp_path / "venv")
     run([str(python), "-m", "pip", "install", "--no-deps", *_build_isolation_flags(), "-e", str(project)], cwd=tmp_path)
     _check_install(python, project / "hyperparams" / "mrf.yml")
+
+
+@needs_build_tools
+def test_the_benchmark_runs_from_an_installed_wheel_with_every_config_it_names(tmp_path):
+    """``pip install sb3-mrf``, then ``python -m sb3_mrf.benchmark`` outside any checkout."""
+    project = _copy_project(tmp_path / "project")
+    dist = tmp_path / "dist"
+    run([sys.executable, "-m", "pip", "wheel", "--no-deps", *_build_isolation_flags(), "-w", str(dist), str(project)])
+    (wheel,) = dist.glob("*.whl")
+    with zipfile.ZipFile(wheel) as archive:
+        packaged = {Path(name).name for name in archive.namelist() if name.startswith("sb3_mrf/hyperparams/")}
+    assert packaged == {path.name for path in HYPERPARAMS.glob("*.yml")}
+    python = _venv_with_our_deps(tmp_path / "venv")
+    run([str(python), "-m", "pip", "install", "--no-deps", str(wheel)], cwd=tmp_path)
+    configs = _installed_site_packages(python) / "sb3_mrf" / "hyperparams"
+    # No PYTHONPATH and a folder outside the checkout: only the installed copy can be found
+    elsewhere, env = tmp_path / "elsewhere", {**ENV, "PYTHONPATH": ""}
+    elsewhere.mkdir()
+    code = "import sb3_mrf.benchmark as b; print(*{s.conf for s in b.plan('paper', None, None, [0], 'small', '.')[0]})"
+    confs = run([str(python), "-c", code], env=env, cwd=elsewhere).stdout.split()
+    assert {Path(conf).parent for conf in confs} == {configs}
+    assert {Path(conf).name for conf in confs} == packaged  # every method of every env, every shipped yml
+    args = ["--suite", "random_walk", "--methods", "dqn", "--seeds", "1", "--n-timesteps", "200", "--out", "bench"]
+    run([str(python), "-m", "sb3_mrf.benchmark", *args], env=env, cwd=elsewhere)
+    assert "| RandomWalk-v0 | dqn | 1 |" in (elsewhere / "bench" / "summary.md").read_text()
+    log = (elsewhere / "bench" / "runs" / "RandomWalk-v0" / "dqn" / "seed0" / "train.log").read_text()
+    assert f"-conf {configs / 'dqn_original.yml'} " in log.splitlines()[0]
