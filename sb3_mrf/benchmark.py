@@ -1,7 +1,7 @@
 """Multi-seed benchmark of MRF against its baselines, every run through the RL Zoo (issue 5).
 
     python -m sb3_mrf.benchmark --suite paper --seeds 5 --budget small [--envs ...] [--methods ...]
-        [--jobs 2] [--out results/paper_small]
+        [--jobs 2] [--backend ray [--address HOST:PORT]] [--out results/paper_small]
 
 Each (env, method, seed) is one ``rl_zoo3 train`` subprocess with the shipped configs of ``hyperparams/``
 (MRF knobs changed through the zoo's ``--hyperparams key:value``), its own log folder
@@ -10,6 +10,10 @@ Each (env, method, seed) is one ``rl_zoo3 train`` subprocess with the shipped co
 benchmark resumes and disjoint shards (``--envs``/``--seeds``/``--first-seed``) may share one ``--out``. Nor is
 a run archived in ``<out>/raw.npz``, the small file that is committed where git ignores the run folders: on a
 clean clone, a benchmark adds seeds and methods to the committed results and redoes none of them.
+
+The runs go to ``--jobs`` local processes or, with ``--backend ray``, each to one Ray task on a local Ray or
+on the cluster at ``--address``. A task trains in a scratch folder of its node and sends the run folder back
+to ``<out>``, so the nodes need sb3-mrf installed but no shared file system.
 
 Evaluation is on ``r_o``: the zoo's ``EvalCallback`` reads returns off the ``Monitor`` that
 ``make_vec_env`` puts *under* the yml's ``env_wrapper``, so the summed and potential shaping wrappers of
@@ -29,10 +33,13 @@ import platform
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import gymnasium as gym
@@ -325,7 +332,10 @@ def plan(
     return specs, absent
 
 
-def run_one(spec: RunSpec, force: bool = False) -> tuple[RunSpec, str, float]:
+RunResult = tuple[RunSpec, str, float]  # (spec, status: "done", "skipped" or "failed (rc N)", seconds)
+
+
+def run_one(spec: RunSpec, force: bool = False) -> RunResult:
     """Train one run in a subprocess unless finished; its stdout/stderr go to ``<folder>/train.log``."""
     if is_finished(spec) and not force:
         return spec, "skipped", 0.0
@@ -342,20 +352,121 @@ def run_one(spec: RunSpec, force: bool = False) -> tuple[RunSpec, str, float]:
     return spec, status, time.perf_counter() - start
 
 
-def run_all(specs: Sequence[RunSpec], jobs: int = 2, force: bool = False) -> list[tuple[RunSpec, str, float]]:
-    """Run every spec over ``jobs`` local processes, with a progress bar."""
+def relocated(spec: RunSpec, folder: str) -> RunSpec:
+    """``spec`` writing into ``folder`` instead: its zoo folder and every path under it in ``--hyperparams``."""
+
+    def move(value: Any) -> Any:
+        if isinstance(value, str) and (value == spec.folder or value.startswith(spec.folder + os.sep)):
+            return folder + value[len(spec.folder) :]
+        if isinstance(value, dict):
+            return {key: move(item) for key, item in value.items()}
+        if isinstance(value, list):
+            return [move(item) for item in value]
+        return value
+
+    return replace(spec, folder=folder, hyperparams=move(spec.hyperparams))
+
+
+def run_in_scratch(spec: RunSpec, conf: str) -> tuple[str, float, dict[str, bytes]]:
+    """
+    ``run_one`` in a scratch folder of the machine it runs on, which need not see ``spec.folder`` nor ``spec.conf``.
+
+    What one Ray task runs: the driver sends the yml it planned from and writes the files returned into
+    ``spec.folder``.
+
+    :param spec: The run
+    :param conf: The text of ``spec.conf``
+    :return: The status, the seconds, and the run folder's files by their path inside it
+    """
+    with tempfile.TemporaryDirectory(prefix="sb3_mrf_run_") as scratch:
+        conf_path = os.path.join(scratch, os.path.basename(spec.conf))
+        Path(conf_path).write_text(conf)
+        moved = replace(relocated(spec, os.path.join(scratch, "run")), conf=conf_path)
+        _, status, seconds = run_one(moved)
+        files = Path(moved.folder).rglob("*")
+        return status, seconds, {str(f.relative_to(moved.folder)): f.read_bytes() for f in files if f.is_file()}
+
+
+def _on_local_processes(specs: Sequence[RunSpec], jobs: int, force: bool) -> Iterator[RunResult]:
+    """Every run through ``run_one``, ``jobs`` at a time on this machine, as they end."""
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        for future in as_completed([pool.submit(run_one, spec, force) for spec in specs]):
+            yield future.result()
+
+
+def import_ray() -> ModuleType:
+    """Ray, an optional dependency, or an ImportError that says how to install it."""
+    try:
+        import ray
+    except ImportError as e:
+        raise ImportError('--backend ray needs Ray, an optional dependency: pip install "sb3-mrf[ray]"') from e
+    return ray
+
+
+def _on_ray(
+    ray: ModuleType, specs: Sequence[RunSpec], jobs: int, force: bool, address: str | None
+) -> Iterator[RunResult]:
+    """
+    Every run as one Ray task of one CPU (``run_in_scratch``), as they end; finished runs are skipped unless
+    ``force``, as ``run_one`` does.
+
+    :param ray: The ``ray`` module
+    :param address: The cluster's address (``ray start``'s, or ``auto``); None: a new local Ray of ``jobs`` CPUs
+    """
+    if address:
+        ray.init(address=address)
+    else:
+        ray.init(address="local", num_cpus=jobs)
+    try:
+        task = ray.remote(num_cpus=1)(run_in_scratch)
+        pending = {}
+        for spec in specs:
+            if is_finished(spec) and not force:
+                yield spec, "skipped", 0.0
+            else:
+                pending[task.remote(spec, Path(spec.conf).read_text())] = spec
+        while pending:
+            [ref], _ = ray.wait(list(pending))
+            spec = pending.pop(ref)
+            status, seconds, files = ray.get(ref)
+            # As run_one does: the new run replaces whatever the folder held
+            shutil.rmtree(spec.folder, ignore_errors=True)
+            for name, data in files.items():
+                path = Path(spec.folder, name)
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_bytes(data)
+            yield spec, status, seconds
+    finally:
+        ray.shutdown()
+
+
+def run_all(
+    specs: Sequence[RunSpec], jobs: int = 2, force: bool = False, backend: str = "local", address: str | None = None
+) -> list[RunResult]:
+    """
+    Run every spec, with a progress bar.
+
+    :param specs: The runs
+    :param jobs: Runs at once on this machine: local processes, or the CPUs of the local Ray that ``ray`` starts
+    :param force: Redo finished runs
+    :param backend: ``local``: ``run_one`` in local processes; ``ray``: one Ray task per run (``run_in_scratch``)
+    :param address: With ``ray``, the cluster's address (``ray start``'s, or ``auto``); None: a new local Ray
+    """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    if backend == "local":
+        runs = _on_local_processes(specs, jobs, force)
+    elif backend == "ray":
+        runs = _on_ray(import_ray(), specs, jobs, force, address)
+    else:
+        raise ValueError(f"unknown backend {backend!r}, expected 'local' or 'ray'")
     results = []
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn()) as bar:
         task = bar.add_task("runs", total=len(specs))
-        with ThreadPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(run_one, spec, force) for spec in specs]
-            for future in as_completed(futures):
-                spec, status, seconds = future.result()
-                results.append((spec, status, seconds))
-                bar.console.print(f"{spec.env_id} {spec.method} seed {spec.seed}: {status} ({seconds:.0f} s)")
-                bar.advance(task)
+        for spec, status, seconds in runs:
+            results.append((spec, status, seconds))
+            bar.console.print(f"{spec.env_id} {spec.method} seed {spec.seed}: {status} ({seconds:.0f} s)")
+            bar.advance(task)
     return results
 
 
@@ -906,11 +1017,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--envs", nargs="+", choices=sorted(ENVS), help="only these envs")
     parser.add_argument("--methods", nargs="+", choices=ALL_METHODS, help="only these methods")
     parser.add_argument("--n-timesteps", type=int, help="override the budget's steps (and eval every 1/10 of it)")
-    parser.add_argument("--jobs", type=int, default=2, help="runs in parallel on this machine")
+    parser.add_argument("--jobs", type=int, default=2, help="runs in parallel on this machine (or in a local Ray)")
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help='local: processes on this machine; ray: one Ray task per run (pip install "sb3-mrf[ray]")',
+    )
+    parser.add_argument(
+        "--address", help="--backend ray: the cluster's address (ray start's, or auto); default: a new local Ray"
+    )
     parser.add_argument("--out", default=None, help="output folder (default: results/<suite>_<budget>)")
     parser.add_argument("--force", action="store_true", help="redo finished runs")
     parser.add_argument("--aggregate-only", action="store_true", help="train nothing, aggregate what exists")
     args = parser.parse_args(argv)
+    if args.address and args.backend != "ray":
+        parser.error("--address is the Ray cluster's: it needs --backend ray")
     out = args.out or os.path.join("results", f"{args.suite}_{args.budget}")
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     specs, absent = plan(args.suite, args.envs, args.methods, seeds, args.budget, out)
@@ -927,9 +1049,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         archived = read_archive(out)
         todo = [spec for spec in specs if args.force or not (is_finished(spec) or spec.key in archived)]
         todo.sort(key=lambda spec: spec.seed)  # seed-major: an interrupted benchmark has every method's first seeds
-        print(f"{len(specs)} runs, {len(specs) - len(todo)} already finished, {len(todo)} to train, {args.jobs} jobs")
+        where = f"the Ray cluster at {args.address}" if args.address else f"{args.jobs} jobs"
+        print(f"{len(specs)} runs, {len(specs) - len(todo)} already finished, {len(todo)} to train, {where}")
         started_at = git_head()
-        failed = [r for r in run_all(todo, args.jobs, args.force) if r[1] != "done"]
+        failed = [r for r in run_all(todo, args.jobs, args.force, args.backend, args.address) if r[1] != "done"]
         for spec, status, _ in failed:
             print(f"FAILED {spec.env_id} {spec.method} seed {spec.seed}: {status}, see {spec.folder}/train.log")
         write_versions(out, argv, started_at)
@@ -943,4 +1066,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run the importable module, not this __main__ copy, so that Ray pickles its tasks by reference
+    from sb3_mrf.benchmark import main as _main
+
+    sys.exit(_main())

@@ -2,6 +2,7 @@
 
 import os
 import shutil
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -29,6 +30,8 @@ from sb3_mrf.benchmark import (
     is_finished,
     make_run_spec,
     read_archive,
+    relocated,
+    run_all,
     run_one,
     solve_fraction,
     write_raw,
@@ -147,22 +150,19 @@ def test_evaluation_returns_are_on_r_o_under_the_summed_shaping():
     assert shaped_return != pytest.approx(99.8)
 
 
-def test_tiny_random_walk_benchmark_writes_the_table_and_the_figures(tmp_path):
-    out = str(tmp_path / "bench")
-    args = [
-        "--suite",
-        "random_walk",
-        "--seeds",
-        "1",
-        "--methods",
-        "mrf_reg",
-        "dqn",
-        "--n-timesteps",
-        "300",
-        "--out",
-        out,
-    ]
-    assert benchmark.main(args) == 0
+TINY_RANDOM_WALK = ["--suite", "random_walk", "--seeds", "1", "--methods", "mrf_reg", "dqn", "--n-timesteps", "300"]
+
+
+@pytest.fixture(scope="module")
+def tiny_random_walk(tmp_path_factory) -> Path:
+    """The ``--out`` of a tiny Random Walk benchmark on the local processes: an MRF run and a DQN run."""
+    out = tmp_path_factory.mktemp("bench")
+    assert benchmark.main([*TINY_RANDOM_WALK, "--out", str(out)]) == 0
+    return out
+
+
+def test_tiny_random_walk_benchmark_writes_the_table_and_the_figures(tiny_random_walk):
+    out = str(tiny_random_walk)
     table = Path(out, "summary.md").read_text()
     assert "| RandomWalk-v0 | mrf_reg | 1 |" in table and "| RandomWalk-v0 | dqn | 1 |" in table
     for name in ("curves", "lambda", "similarity", "components"):
@@ -174,6 +174,40 @@ def test_tiny_random_walk_benchmark_writes_the_table_and_the_figures(tmp_path):
     assert "away" in Path(out, "lambda.md").read_text()
     assert "command: python -m sb3_mrf.benchmark" in Path(out, "versions.txt").read_text()
     assert "RandomWalk-v0/mrf_reg/lambda" in np.load(os.path.join(out, "raw.npz")).files
+
+
+def test_ray_tasks_give_the_runs_of_the_local_processes(tiny_random_walk, tmp_path):
+    """The tiny benchmark on a local Ray of 2 CPUs: the same files, curves and diagnostics as the local processes."""
+    pytest.importorskip("ray")
+    local, on_ray = tiny_random_walk, tmp_path / "ray"
+    assert benchmark.main([*TINY_RANDOM_WALK, "--out", str(on_ray), "--backend", "ray", "--jobs", "2"]) == 0
+
+    def files(out: Path) -> list[str]:
+        return sorted(str(path.relative_to(out)) for path in (out / "runs").rglob("*"))
+
+    assert files(on_ray) == files(local)  # the run folders came back from the scratch folders they trained in
+    expected, got = np.load(local / "raw.npz"), np.load(on_ray / "raw.npz")
+    assert sorted(got.files) == sorted(expected.files) and "RandomWalk-v0/mrf_reg/lambda" in got.files
+    for key in expected.files:
+        np.testing.assert_array_equal(got[key], expected[key], err_msg=key)
+
+
+def test_the_ray_backend_without_ray_says_how_to_install_it(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray fails as where it is not installed
+    with pytest.raises(ImportError, match=r'pip install "sb3-mrf\[ray\]"'):
+        run_all([], backend="ray")
+
+
+def test_a_relocated_run_writes_all_its_files_under_the_new_folder(tmp_path):
+    spec = make_run_spec("RandomWalk-v0", "mrf_reg", 0, "small", str(tmp_path / "out"))
+    moved = relocated(spec, str(tmp_path / "scratch"))
+    assert moved.run_dir == os.path.join(tmp_path, "scratch", "mrf", "RandomWalk-v0_1")
+    [diagnostics] = moved.hyperparams["callback"]
+    assert diagnostics["sb3_mrf.benchmark.BenchmarkDiagnosticsCallback"]["log_path"] == str(
+        tmp_path / "scratch" / "diagnostics.npz"
+    )
+    assert str(tmp_path / "out") not in " ".join(moved.command())
+    assert spec.folder == str(tmp_path / "out" / "runs" / "RandomWalk-v0" / "mrf_reg" / "seed0")  # a copy
 
 
 def _mrf_record(seed: int) -> RunRecord:
