@@ -1,4 +1,4 @@
-"""Multi-seed benchmark of MRF against its baselines, every run through the RL Zoo (issue 5).
+"""Multi-seed benchmark of MRF against its baselines, every run through the RL Zoo.
 
     python -m sb3_mrf.benchmark --suite paper --seeds 5 --budget small [--envs ...] [--methods ...]
         [--jobs 2] [--backend ray [--address HOST:PORT]] [--out results/paper_small]
@@ -115,7 +115,7 @@ ENVS: dict[str, EnvSetup] = {
         methods=("sac", "sac_rs", *MRF_METHODS, *HUNGRY_THIRSTY_LISTS, "dqn"),
         component_lists=HUNGRY_THIRSTY_LISTS,
     ),
-    # +100 at the goal minus 0.1 a^2: 90 or more is a goal reached at a small energy cost (issue 5's target).
+    # +100 at the goal minus 0.1 a^2: 90 or more is a goal reached at a small energy cost (MRF's target in 20k steps).
     "MountainCarContinuousShaped-v0": EnvSetup(
         budgets={"small": 20_000, "full": 50_000},
         eval_freq={"small": 2_000, "full": 5_000},
