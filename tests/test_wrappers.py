@@ -353,7 +353,9 @@ def test_count_novelty_discretises_box_observations_with_a_bin_size():
     np.testing.assert_allclose(rewards, [1.0, 1.0 / np.sqrt(2), 1.0, 1.0])
 
 
-@pytest.mark.parametrize("kwargs, message", [(dict(beta=0.0), "beta must be positive"), (dict(bin_size=-1.0), "bin_size")])
+@pytest.mark.parametrize(
+    "kwargs, message", [(dict(beta=0.0), "beta must be positive"), (dict(bin_size=-1.0), "bin_size must be positive")]
+)
 def test_count_novelty_rejects_bad_settings(kwargs, message):
     from sb3_mrf.shaping_sets import StateVisitCounts
 
