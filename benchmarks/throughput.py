@@ -124,6 +124,10 @@ def build_models(args: argparse.Namespace) -> dict[str, BaseAlgorithm]:
         models[f"MRF n={n_shaping}"] = MRF("MlpPolicy", RandomTransitionsEnv(n_shaping), **common())
     if args.advantage:
         models["MRF n=3 advantage"] = MRF("MlpPolicy", RandomTransitionsEnv(3), fusion="advantage", **common())
+    if args.transfer:
+        models["MRF n=3 guided+best"] = MRF(
+            "MlpPolicy", RandomTransitionsEnv(3), transfer="guided", target_bootstrap="best", **common()
+        )
     if args.shared_trunk:
         shared_critics = common(share_critic_trunk=True)
         models["MRF n=3 shared Q"] = MRF("MlpPolicy", RandomTransitionsEnv(3), **shared_critics)
@@ -151,6 +155,11 @@ def main() -> None:
     parser.add_argument("--transitions", type=int, default=5_000, help="replay transitions to sample from")
     parser.add_argument("--n-shaping", type=int, nargs="+", default=[0, 1, 3, 7])
     parser.add_argument("--advantage", action="store_true", help="also time the advantage fusion with n = 3")
+    parser.add_argument(
+        "--transfer",
+        action="store_true",
+        help="also time n = 3 with the guide and the best-policy bootstrap (the schedule costs no gradient step)",
+    )
     parser.add_argument(
         "--shared-trunk",
         action="store_true",

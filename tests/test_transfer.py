@@ -295,3 +295,72 @@ def test_pi_o_finds_a_goal_that_only_an_auxiliary_policy_reaches(transfer, behav
     )
     model.learn(3_000)
     assert reaches_goal(model) is reaches
+
+
+# ------------------------------------------------------------------- the target critic's bootstrap
+
+
+def test_best_bootstrap_is_the_max_of_pi_os_soft_value_and_q_o_at_the_auxiliary_modes():
+    model = MRF("MlpPolicy", ShapingRewardWrapper(gym.make("Pendulum-v1"), {"a": _zero, "b": _zero}))
+
+    class HandBuiltCritic:
+        def min_q(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
+            return th.stack([th.zeros(len(actions))] * 2 + [actions[:, 0]])  # Q_o(s, a) = a
+
+    modes = th.tensor([[0.5, -0.5], [0.2, -0.8], [0.0, 0.0]])  # [C, B]: auxiliary 0 best at state 0, 1 at state 1
+    mean = th.atanh(modes).unsqueeze(-1)  # [C, B, 1]
+    outputs = GaussianOutputs(mean, th.zeros_like(mean), mean[-1], mean[-1])
+    model.critic_target = HandBuiltCritic()
+    bootstrap = model._best_policy_bootstrap(th.zeros(2, 3), outputs, target_soft_value=th.tensor([0.1, -0.1]))
+    th.testing.assert_close(bootstrap, th.tensor([0.5, -0.1]))
+
+
+def test_an_unknown_target_bootstrap_is_refused():
+    with pytest.raises(ValueError, match="target_bootstrap must be one of"):
+        MRF("MlpPolicy", "RandomWalk-v0", target_bootstrap="max")
+
+
+@pytest.mark.parametrize("target_bootstrap", ["own", "best"])
+def test_learning_with_each_target_bootstrap_on_box_actions(target_bootstrap):
+    env = ShapingRewardWrapper(gym.make("Pendulum-v1"), {"a": _zero, "b": _zero})
+    model = MRF("MlpPolicy", env, transfer="guided", target_bootstrap=target_bootstrap, seed=0, **TINY).learn(80)
+    assert np.isfinite(model.fusion_stats["guided_fraction"])
+
+
+# ------------------------------------------------------------------- the shaping report
+
+
+def test_verdict_thresholds():
+    from sb3_mrf.mrf.report import verdict
+
+    assert verdict(preferred=0.5, guide_share=0.5, similarity=-0.5) == "adverse"
+    assert verdict(preferred=0.06, guide_share=0.0, similarity=0.0) == "helpful"
+    assert verdict(preferred=0.0, guide_share=0.06, similarity=0.0) == "helpful"
+    assert verdict(preferred=0.0, guide_share=0.0, similarity=0.3) == "helpful"
+    assert verdict(preferred=0.0, guide_share=0.0, similarity=0.1) == "unused"
+    assert verdict(preferred=0.0, guide_share=0.0, similarity=float("nan")) == "unused"
+
+
+def test_random_walks_shaping_report_calls_away_adverse_and_approach_helpful(capsys):
+    from sb3_mrf import LambdaLoggerCallback
+
+    model = MRF(
+        "MlpPolicy",
+        "RandomWalk-v0",
+        transfer="guided",
+        behaviour="scheduled",
+        seed=0,
+        **{**TINY, "learning_starts": 50},
+    )
+    model.learn(600, callback=LambdaLoggerCallback())
+    printed = capsys.readouterr().out
+    assert "Shaping report" in printed and "away" in printed  # printed at the end of training
+    report = model.shaping_report(eval_env=gym.make("RandomWalk-v0"), n_eval_episodes=1)
+    verdicts = {row.name: row.verdict for row in report.rows}
+    assert verdicts["away"] == "adverse"
+    assert verdicts["approach"] == "helpful"
+    rows = {row.name: row for row in report.rows}
+    assert rows["approach"].return_on_r_o == pytest.approx(99.8)  # 3 steps right: +100 - 0.1 - 0.1
+    assert rows["away"].return_on_r_o < 0  # it walks to S_L
+    assert 0 < sum(row.acting_share for row in report.rows) < 0.6
+    assert str(report).splitlines()[0].startswith("Shaping report (pi_o's return on r_o:")

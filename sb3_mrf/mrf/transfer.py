@@ -8,7 +8,9 @@ mechanisms under which ``r_o``'s optimum stays the optimum fix this:
   towards an auxiliary policy only where the target critic ``Q_o``, learned on ``r_o`` alone, rates that policy's
   action above ``pi_o``'s own, and the pull fades as the preference does;
 - scheduled behaviour (SAC-X, Riedmiller et al. 2018): segments of each episode are acted by an auxiliary
-  policy, so that what it can reach enters the shared replay buffer and ``Q_o`` learns its value.
+  policy, so that what it can reach enters the shared replay buffer and ``Q_o`` learns its value;
+- and, in ``MRF._best_policy_bootstrap``, the target critic's bootstrap over the set of policies, so that ``Q_o``
+  values what an auxiliary policy reaches, and not only what ``pi_o`` does from the next state on.
 """
 
 from typing import NamedTuple
