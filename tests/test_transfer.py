@@ -364,3 +364,12 @@ def test_random_walks_shaping_report_calls_away_adverse_and_approach_helpful(cap
     assert rows["away"].return_on_r_o < 0  # it walks to S_L
     assert 0 < sum(row.acting_share for row in report.rows) < 0.6
     assert str(report).splitlines()[0].startswith("Shaping report (pi_o's return on r_o:")
+
+
+def test_the_shaping_report_of_sac_has_no_rows(capsys):
+    from sb3_mrf import LambdaLoggerCallback
+
+    env = ShapingRewardWrapper(gym.make("Pendulum-v1"), {})
+    model = MRF("MlpPolicy", env, seed=0, **TINY).learn(40, callback=LambdaLoggerCallback())
+    assert model.shaping_report().rows == ()
+    assert "Shaping report" not in capsys.readouterr().out

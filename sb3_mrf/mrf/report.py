@@ -101,6 +101,8 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
     """
     returns = component_returns or {}
     n_aux = model.n_auxiliary
+    if n_aux == 0:  # SAC: no shaping term to report on
+        return ShapingReport(float(returns.get("target", math.nan)), ())
     nan = np.full(n_aux, np.nan)
     stats = model.fusion_stats
     schedule = model.behaviour_schedule
