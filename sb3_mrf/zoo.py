@@ -146,10 +146,12 @@ def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: 
     - ``fusion``: fuse the components' Q-values or their advantages;
     - ``original_reward_auxiliary``: also train a component on ``r_o`` alone;
     - ``critic_diversity_coef``: weight of EDAC's term that keeps a component's critics apart, only
-      sampled with ``n_critics > 2`` (else MRF's default, 0).
+      sampled for Box actions with ``n_critics > 2`` (else MRF's default, 0): it compares the critics'
+      action gradients, which Discrete actions do not have.
 
     :param trial: The Optuna trial
-    :param n_actions: Unused (the zoo passes it for action noise)
+    :param n_actions: The zoo's ``action_space.shape[0]`` for Box actions, and 0 for any other space
+        (it is set for action noise only), so 0 means Discrete here
     :param n_envs: Unused
     :param additional_args: Unused (HER is not supported by MRF)
     :return: The sampled hyperparameters, converted to MRF's keyword arguments
@@ -173,8 +175,8 @@ def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: 
         "fusion": trial.suggest_categorical("fusion", list(FUSIONS)),
         "original_reward_auxiliary": trial.suggest_categorical("original_reward_auxiliary", [True, False]),
     }
-    # EDAC's diversity term only means something with more than SAC's two critics
-    if params["n_critics"] > 2:
+    # EDAC's diversity term only means something with more than SAC's two critics, and needs Box actions
+    if n_actions > 0 and params["n_critics"] > 2:
         params["critic_diversity_coef"] = trial.suggest_float("critic_diversity_coef", 1e-4, 1.0, log=True)
     trial.set_user_attr("gamma", 1 - params["one_minus_gamma"])
     trial.set_user_attr("batch_size", 2 ** params["batch_size_pow"])

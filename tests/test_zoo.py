@@ -9,6 +9,7 @@ venvs and check the hook files land in site-packages.
 import importlib.metadata
 import importlib.util
 import os
+import pickle
 import shutil
 import subprocess
 import sys
@@ -195,6 +196,21 @@ def test_sampler_searches_mrf_knobs_and_builds_an_mrf(registered_zoo):
     model.learn(40)
 
 
+@pytest.mark.parametrize(("n_actions", "box"), [(1, True), (0, False)])
+def test_sampler_proposes_edac_only_for_box_actions_with_an_ensemble(registered_zoo, n_actions, box):
+    # The zoo's n_actions is action_space.shape[0] for Box actions and 0 for Discrete ones
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    ensembles = 0
+    for _ in range(20):
+        trial = study.ask()
+        kwargs = zoo.sample_mrf_params(trial, n_actions=n_actions, n_envs=1, additional_args={})
+        study.tell(trial, 0.0)
+        ensemble = kwargs["policy_kwargs"]["n_critics"] > 2
+        ensembles += ensemble
+        assert ("critic_diversity_coef" in kwargs) == (box and ensemble)
+    assert ensembles > 0
+
+
 def test_enjoy_loader_allocates_a_one_transition_buffer(registered_zoo, tmp_path):
     env = PendulumShaping(gym.make("Pendulum-v1"))
     MRF("MlpPolicy", env, buffer_size=5000, policy_kwargs=dict(net_arch=[16])).save(tmp_path / "model")
@@ -284,16 +300,43 @@ def test_zoo_plots_read_the_mrf_logs(trained_box, tmp_path):
     assert (tmp_path / "results.pkl").is_file()
 
 
-@needs_hook
-def test_zoo_optimize_runs_two_mrf_trials(tmp_path):
+def _optimize(env_id: str, log_folder: Path, *params: str) -> optuna.Study:
+    """
+    ``rl_zoo3 train -optimize``: two TPE trials of 150 steps, 50 of them learning; the study from the zoo's report.
+
+    ``--seed 6`` fixes the sampled configs: the first has an ensemble of critics, and neither is slow (a
+    [400, 300] net with 512-batches). ``-params`` cannot make the nets smaller: the sampled ``net_arch`` wins.
+    """
     result = zoo_cli(
-        # --seed fixes the sampled configs (some are slow: [400, 300] nets, 4 critics, 512-batches)
-        "train", "--algo", "mrf", "--env", "Pendulum-v1", "-n", "300", "--seed", "1", "-f", str(tmp_path), "-optimize",
+        "train", "--algo", "mrf", "--env", env_id, "-n", "150", "--seed", "6", "-f", str(log_folder), "-optimize",
         "--n-trials", "2", "--n-evaluations", "1", "--eval-episodes", "1", "--sampler", "tpe", "--pruner", "median",
-        "--no-optim-plots", "-params", "learning_starts:100",
+        "--no-optim-plots", "-params", "learning_starts:100", *params,
     )  # fmt: skip
-    assert "Number of finished trials:  2" in result.stdout
-    assert "reg_coef:" in result.stdout
+    (report,) = (log_folder / "mrf").glob(f"report_{env_id}_2-trials-150-tpe-median_*.pkl")
+    with report.open("rb") as file:
+        study = pickle.load(file)
+    # The zoo prunes a trial whose learn() raises a ValueError or AssertionError, and counts it as finished
+    states = [trial.state for trial in study.trials]
+    assert states == [optuna.trial.TrialState.COMPLETE] * 2, result.stdout[-3000:]
+    assert all(np.isfinite(trial.value) for trial in study.trials)
+    assert study.trials[0].params["n_critics"] > 2, "--seed 6 no longer samples an ensemble first: pick another seed"
+    return study
+
+
+@needs_hook
+def test_zoo_optimize_on_a_box_env_completes_its_trials_and_searches_edac(tmp_path):
+    study = _optimize("Pendulum-v1", tmp_path)
+    assert "critic_diversity_coef" in study.trials[0].params
+    assert all("reg_coef" in trial.params for trial in study.trials)
+
+
+@needs_hook
+@pytest.mark.parametrize("env_id", ["RandomWalk-v0", "HungryThirsty-v0"])
+def test_zoo_optimize_on_a_discrete_env_completes_its_trials_without_edac(env_id, tmp_path):
+    # A small buffer_size (not searched): HungryThirsty's mrf.yml entry has 200k
+    study = _optimize(env_id, tmp_path, "buffer_size:1000")
+    assert all("critic_diversity_coef" not in trial.params for trial in study.trials)
+    assert all("reg_coef" in trial.params for trial in study.trials)
 
 
 @needs_hook
