@@ -341,12 +341,10 @@ def test_zoo_optimize_on_a_discrete_env_completes_its_trials_without_edac(env_id
 
 @needs_hook
 def test_zoo_trains_discrete_random_walk(tmp_path):
-    command = [str(Path(sys.executable).parent / "rl_zoo3"), "train", "--algo", "mrf", "--env", "RandomWalk-v0"]
-    command += ["-n", "300", "--seed", "1", "-f", str(tmp_path), "--eval-freq", "-1", *TINY]
-    result = subprocess.run(command, env=ENV, capture_output=True, text=True, timeout=600, check=False)
-    if result.returncode != 0 and "Discrete actions are not supported" in result.stderr:
-        pytest.skip("MRF does not support Discrete action spaces yet (it raises 'Discrete actions are not supported')")
-    assert result.returncode == 0, result.stderr[-5000:]
+    zoo_cli(
+        "train", "--algo", "mrf", "--env", "RandomWalk-v0", "-n", "300", "--seed", "1", "-f", str(tmp_path),
+        "--eval-freq", "-1", *TINY,
+    )  # fmt: skip
     zoo_cli("enjoy", "--algo", "mrf", "--env", "RandomWalk-v0", "-f", str(tmp_path), "--no-render", "-n", "50")
     assert MRF.load(tmp_path / "mrf" / "RandomWalk-v0_1" / "RandomWalk-v0.zip", device="cpu").num_timesteps == 300
 
