@@ -152,13 +152,31 @@ def test_learn_logs_the_losses_that_apply(n_shaping: int, fusion: str, original_
     assert th.isfinite(parameter_vector(model)).all()
 
 
-@pytest.mark.parametrize(("reg_coef", "reg_norm"), [(0.0, "squared"), (1.0, "squared"), (1.0, "absolute")])
-def test_learn_with_and_without_the_similarity_regulariser(reg_coef: float, reg_norm: str):
-    model = make_model(make_pendulum(3), reg_coef=reg_coef, reg_norm=reg_norm)
-    before = parameter_vector(model)
-    model.learn(150)
-    assert np.isfinite(model.logger.name_to_value["train/similarity_loss"])
-    assert not th.equal(parameter_vector(model), before)
+def test_the_similarity_regulariser_trains_the_lambda_calculator_alone_and_scaled_by_reg_coef():
+    def one_gradient_step(reg_coef: float, reg_norm: str = "squared") -> tuple[th.Tensor, th.Tensor, float]:
+        """From one seed, so the same networks and transitions, one train step on the same batch."""
+        model = make_model(make_pendulum(3), reg_coef=reg_coef, reg_norm=reg_norm)
+        model.learn(model.learning_starts)  # collects, does not train
+        np.random.seed(0)  # the replay buffer's sampling
+        th.manual_seed(0)  # the policies' samples
+        model.train(gradient_steps=1, batch_size=model.batch_size)
+        assert model.lambda_net is not None
+        lambda_grads = th.cat([parameter.grad.flatten() for parameter in model.lambda_net.parameters()])
+        modules = (model.actor, model.critic, model.critic_target)
+        others = th.cat([parameter.detach().flatten() for module in modules for parameter in module.parameters()])
+        return lambda_grads, others, model.logger.name_to_value["train/similarity_loss"]
+
+    basic, basic_others, penalty = one_gradient_step(0.0)
+    # Some auxiliary gradient disagrees with Q_o's at the untrained critics, so there is a penalty to train on
+    assert penalty > 0
+    once, once_others, _ = one_gradient_step(1.0)
+    twice, _, _ = one_gradient_step(2.0)
+    assert not th.allclose(once, basic)
+    th.testing.assert_close(twice - basic, 2 * (once - basic), rtol=1e-4, atol=1e-7)
+    # Algorithm 1: L_reg trains phi only; the policies and critics step as in basic MRF
+    assert th.equal(once_others, basic_others)
+    absolute, _, _ = one_gradient_step(1.0, "absolute")
+    assert not th.allclose(absolute, once)
 
 
 @pytest.mark.parametrize("ent_coef", ["auto", "auto_0.1", 0.05])
