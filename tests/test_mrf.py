@@ -1,6 +1,7 @@
 """MRF on Box actions: learning runs for every option, SB3's surface (predict, save/load, set_env, vector and
 normalised envs, cuda, progress bar), n = 0 against SAC, and the errors bad input raises early."""
 
+import math
 import re
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -204,6 +205,30 @@ def test_learn_with_critic_ensembles_and_edac_diversity(n_critics: int):
     assert np.isfinite(logged["train/critic_loss"])
     assert np.isfinite(logged["train/critic_diversity"])
     assert th.isfinite(parameter_vector(model)).all()
+
+
+def test_ensemble_diversity_is_the_mean_pairwise_cosine_of_the_members_action_gradients():
+    # q_{c,k,b}(a) = <g_{c,k,b}, a>, so each member's action gradient is its g: [C=2, K=3, B=2, A=2]
+    gradients = th.tensor(
+        [
+            [[[1.0, 0.0], [1.0, 0.0]], [[0.0, 1.0], [-1.0, 0.0]], [[2.0, 2.0], [3.0, 0.0]]],
+            [[[0.0, 5.0], [0.0, 5.0]], [[0.0, 1.0], [0.0, 1.0]], [[0.0, 2.0], [0.0, 2.0]]],
+        ],
+        requires_grad=True,
+    )
+    actions = th.rand(2, 3, 2, 2, requires_grad=True)
+    q_values = (gradients * actions).sum(dim=-1)  # [C, K, B]
+
+    # Cosines of the pairs (1, 2), (1, 3), (2, 3): component 0, state 0: 0, 1/sqrt 2, 1/sqrt 2; state 1: -1, 1, -1;
+    # component 1: all parallel, 1, 1, 1 at both states. EDAC sums both orders of each pair, divides by K - 1
+    # and averages over states; MRF sums over components.
+    component_0 = (2 * (0 + 2 / math.sqrt(2)) + 2 * (-1 + 1 - 1)) / 2 / 2
+    component_1 = 2 * 3 / 2
+    diversity = MRF._ensemble_diversity(q_values, actions)
+    assert diversity.item() == pytest.approx(component_0 + component_1, rel=1e-6)
+    # Differentiable in what produced the action gradients (the critics' parameters, in MRF)
+    diversity.backward()
+    assert gradients.grad is not None and gradients.grad.abs().sum() > 0
 
 
 def test_learn_without_edac_logs_no_diversity():
