@@ -10,8 +10,6 @@ import pytest
 from scipy import stats
 from stable_baselines3 import DQN
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.monitor import Monitor
 
 from sb3_mrf import MRF, benchmark
 from sb3_mrf.benchmark import (
@@ -300,6 +298,15 @@ def test_dense_return_callback_scores_r_o_plus_the_shaping(tmp_path):
     model.learn(40, callback=DenseReturnCallback(path, eval_freq=20, n_eval_episodes=1))
     dense = np.load(path)
     np.testing.assert_array_equal(dense["timesteps"], [20, 40])
-    r_o, _ = evaluate_policy(model, Monitor(gym.make("RandomWalk-v0")), n_eval_episodes=1)
-    # deterministic policy, deterministic env: the same episode, scored with and without the shaping
-    assert dense["results"][-1, 0] != pytest.approx(r_o)
+    # Random Walk and the greedy policy are deterministic: replay the episode. The three shaping terms sum to the
+    # index of the state reached (-|S_G - s'| + |s' - S_L| + |S_G - s'|), so each step scores r_o + s'
+    # (seed 0 walks right to the goal: -0.1 + 4, -0.1 + 5, 100 + 6)
+    env = gym.make("RandomWalk-v0")
+    obs, _ = env.reset(seed=0)
+    expected, done = 0.0, False
+    while not done:
+        action, _ = model.predict(obs, deterministic=True)
+        obs, r_o, terminated, truncated, _ = env.step(action)
+        expected += r_o + env.unwrapped.state
+        done = terminated or truncated
+    assert dense["results"][-1, 0] == pytest.approx(expected, abs=1e-4)
