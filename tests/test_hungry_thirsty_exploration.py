@@ -4,6 +4,7 @@ import importlib.util
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 from sb3_mrf.envs.hungry_thirsty import DRINK, EAT, UP
@@ -36,6 +37,27 @@ def test_meal_counter_records_the_steps_at_which_the_agent_eats():
 
 
 @pytest.mark.parametrize("learner", exploration.DEEP_LEARNERS)
-def test_deep_learners_train_on_the_summed_reward_and_report_meals(learner):
-    meals, first_meal, late_rate = exploration.deep_learning(learner, "singh_optimal", seed=0, n_steps=1200)
-    assert meals >= 0 and late_rate >= 0 and (first_meal is None) == (meals == 0)
+def test_deep_learners_train_on_the_summed_reward_and_report_meals(learner, monkeypatch):
+    # The real learner, which also keeps itself, to read what it trained on from its replay buffer
+    algo_name = {"dqn": "DQN", "sac": "MRF"}[learner]
+    models = []
+
+    class KeptModel(getattr(exploration, algo_name)):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            models.append(self)
+
+    monkeypatch.setattr(exploration, algo_name, KeptModel)
+    n_steps = 1200
+    summary = exploration.deep_learning(learner, "singh_optimal", seed=0, n_steps=n_steps)
+    (model,) = models
+    assert model.batch_size == 128  # mrf.yml's Hungry-Thirsty entry
+    rewards = model.replay_buffer.rewards[: model.replay_buffer.pos, 0]
+    assert len(rewards) == n_steps
+    # r_o is 1 after a meal, else 0; Singh's term adds -0.05 (hungry, thirsty), -0.01 (hungry, not thirsty),
+    # 1 or 0.5 (not hungry, thirsty or not). r_o alone would be 0 at every step without a meal.
+    assert np.isclose(rewards[:, None], [-0.05, -0.01, 2.0, 1.5]).any(axis=1).all(), np.unique(rewards)
+    meal_steps = np.flatnonzero(rewards >= 1)
+    late_meals = np.sum(meal_steps >= n_steps - n_steps // 10)
+    expected = (len(meal_steps), int(meal_steps[0]) if len(meal_steps) else None, late_meals / (n_steps / 10 / 200))
+    assert summary == pytest.approx(expected)
