@@ -457,7 +457,8 @@ def test_mrf_without_shaping_learns_pendulum_about_as_well_as_sac():
     mrf_return, _ = evaluate_policy(mrf, Monitor(gym.make("Pendulum-v1")), n_eval_episodes=10, deterministic=True)
     sac_return, _ = evaluate_policy(sac, Monitor(gym.make("Pendulum-v1")), n_eval_episodes=10, deterministic=True)
     print(f"Pendulum-v1, {budget} steps: MRF (n = 0) {mrf_return:.1f}, SAC {sac_return:.1f}")
-    assert mrf_return > -800
+    # An untrained policy scores about -1160 to -1450
+    assert mrf_return > -400
     assert mrf_return >= sac_return - 300
 
 
@@ -583,9 +584,14 @@ def test_target_temperature_stays_bounded_and_pendulum_is_learned_with_shaping()
         seed=0,
         policy_kwargs=dict(net_arch=[64, 64]),
     )
-    model.learn(8000)
+    # At 8k steps pi_o still lost 3 of 10 episodes (about -950 each; mean -390 to -396 on two eval seeds), at
+    # 10k none (mean -132 to -167)
+    model.learn(10_000)
     target_temperature = float(model._ent_coefs()[-1])
-    mean_return, _ = evaluate_policy(model, Monitor(gym.make("Pendulum-v1")), n_eval_episodes=10)
+    eval_env = Monitor(gym.make("Pendulum-v1"))
+    eval_env.reset(seed=0)
+    mean_return, _ = evaluate_policy(model, eval_env, n_eval_episodes=10)
     print(f"alpha_o {target_temperature:.3f}, return {mean_return:.1f}")
     assert target_temperature < 1.0
-    assert mean_return > -1000
+    # An untrained policy scores about -1160 to -1450
+    assert mean_return > -400
