@@ -7,7 +7,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from stable_baselines3 import DQN
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
@@ -189,9 +188,9 @@ def test_random_walk_rules_out_the_adverse_term_and_reaches_the_goal(tmp_path):
 
 
 @pytest.mark.slow
-def test_discrete_mrf_without_shaping_against_dqn_on_cartpole():
+def test_discrete_mrf_without_shaping_learns_cartpole():
     budget = 20_000
-    mrf = MRF(
+    model = MRF(
         "MlpPolicy",
         make_cartpole_without_shaping(),
         learning_rate=1e-3,
@@ -200,25 +199,10 @@ def test_discrete_mrf_without_shaping_against_dqn_on_cartpole():
         policy_kwargs=dict(net_arch=[64, 64]),
         seed=0,
     ).learn(budget)
-    # RL Zoo's tuned DQN hyperparameters for CartPole-v1, on the same budget.
-    dqn = DQN(
-        "MlpPolicy",
-        gym.make("CartPole-v1"),
-        learning_rate=2.3e-3,
-        batch_size=64,
-        buffer_size=100_000,
-        learning_starts=1000,
-        gamma=0.99,
-        target_update_interval=10,
-        train_freq=256,
-        gradient_steps=128,
-        exploration_fraction=0.16,
-        exploration_final_eps=0.04,
-        policy_kwargs=dict(net_arch=[256, 256]),
-        seed=0,
-    ).learn(budget)
-    mrf_return, _ = evaluate_policy(mrf, Monitor(gym.make("CartPole-v1")), n_eval_episodes=10, deterministic=True)
-    dqn_return, _ = evaluate_policy(dqn, Monitor(gym.make("CartPole-v1")), n_eval_episodes=10, deterministic=True)
-    print(f"CartPole-v1, {budget} steps: MRF (n = 0, discrete SAC) {mrf_return:.1f}, DQN {dqn_return:.1f}")
-    # A report: loose sanity only (a random policy scores about 20).
-    assert mrf_return > 100
+    eval_env = Monitor(gym.make("CartPole-v1"))
+    eval_env.reset(seed=0)
+    mean_return, _ = evaluate_policy(model, eval_env, n_eval_episodes=10, deterministic=True)
+    print(f"CartPole-v1, {budget} steps: MRF (n = 0, discrete SAC) {mean_return:.1f}")
+    # A random policy scores about 20, an untrained one 9 to 25. Measured 275; SB3's DQN with RL Zoo's tuned
+    # CartPole-v1 hyperparameters reached 500 on the same budget and seed.
+    assert mean_return > 100
