@@ -1,6 +1,7 @@
 """MRF on Box actions: learning runs for every option, SB3's surface (predict, save/load, set_env, vector and
 normalised envs, cuda, progress bar), n = 0 against SAC, and the errors bad input raises early."""
 
+import math
 import re
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -152,13 +153,31 @@ def test_learn_logs_the_losses_that_apply(n_shaping: int, fusion: str, original_
     assert th.isfinite(parameter_vector(model)).all()
 
 
-@pytest.mark.parametrize(("reg_coef", "reg_norm"), [(0.0, "squared"), (1.0, "squared"), (1.0, "absolute")])
-def test_learn_with_and_without_the_similarity_regulariser(reg_coef: float, reg_norm: str):
-    model = make_model(make_pendulum(3), reg_coef=reg_coef, reg_norm=reg_norm)
-    before = parameter_vector(model)
-    model.learn(150)
-    assert np.isfinite(model.logger.name_to_value["train/similarity_loss"])
-    assert not th.equal(parameter_vector(model), before)
+def test_the_similarity_regulariser_trains_the_lambda_calculator_alone_and_scaled_by_reg_coef():
+    def one_gradient_step(reg_coef: float, reg_norm: str = "squared") -> tuple[th.Tensor, th.Tensor, float]:
+        """From one seed, so the same networks and transitions, one train step on the same batch."""
+        model = make_model(make_pendulum(3), reg_coef=reg_coef, reg_norm=reg_norm)
+        model.learn(model.learning_starts)  # collects, does not train
+        np.random.seed(0)  # the replay buffer's sampling
+        th.manual_seed(0)  # the policies' samples
+        model.train(gradient_steps=1, batch_size=model.batch_size)
+        assert model.lambda_net is not None
+        lambda_grads = th.cat([parameter.grad.flatten() for parameter in model.lambda_net.parameters()])
+        modules = (model.actor, model.critic, model.critic_target)
+        others = th.cat([parameter.detach().flatten() for module in modules for parameter in module.parameters()])
+        return lambda_grads, others, model.logger.name_to_value["train/similarity_loss"]
+
+    basic, basic_others, penalty = one_gradient_step(0.0)
+    # Some auxiliary gradient disagrees with Q_o's at the untrained critics, so there is a penalty to train on
+    assert penalty > 0
+    once, once_others, _ = one_gradient_step(1.0)
+    twice, _, _ = one_gradient_step(2.0)
+    assert not th.allclose(once, basic)
+    th.testing.assert_close(twice - basic, 2 * (once - basic), rtol=1e-4, atol=1e-7)
+    # Algorithm 1: L_reg trains phi only; the policies and critics step as in basic MRF
+    assert th.equal(once_others, basic_others)
+    absolute, _, _ = one_gradient_step(1.0, "absolute")
+    assert not th.allclose(absolute, once)
 
 
 @pytest.mark.parametrize("ent_coef", ["auto", "auto_0.1", 0.05])
@@ -186,6 +205,30 @@ def test_learn_with_critic_ensembles_and_edac_diversity(n_critics: int):
     assert np.isfinite(logged["train/critic_loss"])
     assert np.isfinite(logged["train/critic_diversity"])
     assert th.isfinite(parameter_vector(model)).all()
+
+
+def test_ensemble_diversity_is_the_mean_pairwise_cosine_of_the_members_action_gradients():
+    # q_{c,k,b}(a) = <g_{c,k,b}, a>, so each member's action gradient is its g: [C=2, K=3, B=2, A=2]
+    gradients = th.tensor(
+        [
+            [[[1.0, 0.0], [1.0, 0.0]], [[0.0, 1.0], [-1.0, 0.0]], [[2.0, 2.0], [3.0, 0.0]]],
+            [[[0.0, 5.0], [0.0, 5.0]], [[0.0, 1.0], [0.0, 1.0]], [[0.0, 2.0], [0.0, 2.0]]],
+        ],
+        requires_grad=True,
+    )
+    actions = th.rand(2, 3, 2, 2, requires_grad=True)
+    q_values = (gradients * actions).sum(dim=-1)  # [C, K, B]
+
+    # Cosines of the pairs (1, 2), (1, 3), (2, 3): component 0, state 0: 0, 1/sqrt 2, 1/sqrt 2; state 1: -1, 1, -1;
+    # component 1: all parallel, 1, 1, 1 at both states. EDAC sums both orders of each pair, divides by K - 1
+    # and averages over states; MRF sums over components.
+    component_0 = (2 * (0 + 2 / math.sqrt(2)) + 2 * (-1 + 1 - 1)) / 2 / 2
+    component_1 = 2 * 3 / 2
+    diversity = MRF._ensemble_diversity(q_values, actions)
+    assert diversity.item() == pytest.approx(component_0 + component_1, rel=1e-6)
+    # Differentiable in what produced the action gradients (the critics' parameters, in MRF)
+    diversity.backward()
+    assert gradients.grad is not None and gradients.grad.abs().sum() > 0
 
 
 def test_learn_without_edac_logs_no_diversity():
@@ -414,7 +457,8 @@ def test_mrf_without_shaping_learns_pendulum_about_as_well_as_sac():
     mrf_return, _ = evaluate_policy(mrf, Monitor(gym.make("Pendulum-v1")), n_eval_episodes=10, deterministic=True)
     sac_return, _ = evaluate_policy(sac, Monitor(gym.make("Pendulum-v1")), n_eval_episodes=10, deterministic=True)
     print(f"Pendulum-v1, {budget} steps: MRF (n = 0) {mrf_return:.1f}, SAC {sac_return:.1f}")
-    assert mrf_return > -800
+    # An untrained policy scores about -1160 to -1450
+    assert mrf_return > -400
     assert mrf_return >= sac_return - 300
 
 
@@ -540,9 +584,14 @@ def test_target_temperature_stays_bounded_and_pendulum_is_learned_with_shaping()
         seed=0,
         policy_kwargs=dict(net_arch=[64, 64]),
     )
-    model.learn(8000)
+    # At 8k steps pi_o still lost 3 of 10 episodes (about -950 each; mean -390 to -396 on two eval seeds), at
+    # 10k none (mean -132 to -167)
+    model.learn(10_000)
     target_temperature = float(model._ent_coefs()[-1])
-    mean_return, _ = evaluate_policy(model, Monitor(gym.make("Pendulum-v1")), n_eval_episodes=10)
+    eval_env = Monitor(gym.make("Pendulum-v1"))
+    eval_env.reset(seed=0)
+    mean_return, _ = evaluate_policy(model, eval_env, n_eval_episodes=10)
     print(f"alpha_o {target_temperature:.3f}, return {mean_return:.1f}")
     assert target_temperature < 1.0
-    assert mean_return > -1000
+    # An untrained policy scores about -1160 to -1450
+    assert mean_return > -400
