@@ -13,7 +13,7 @@ COLUMNS = ("ms/step", "x SAC", "MFLOP/step", "GFLOP/s", "of peak", "rate x SAC")
 
 def test_throughput_benchmark_prints_every_model_with_its_ratio_to_sac():
     command = [sys.executable, str(SCRIPT), "--steps", "1", "--repeats", "1", "--transitions", "300"]
-    command += ["--batch-size", "32", "--n-shaping", "0", "2", "3", "--advantage", "--shared-trunk"]
+    command += ["--batch-size", "32", "--n-shaping", "0", "2", "3", "--advantage", "--transfer", "--shared-trunk"]
     result = subprocess.run(
         command, capture_output=True, text=True, check=True, env={**os.environ, "OMP_NUM_THREADS": "1"}
     )
@@ -24,7 +24,8 @@ def test_throughput_benchmark_prints_every_model_with_its_ratio_to_sac():
         if line.startswith(("SAC", "MRF"))
     }
     assert set(rows) == {
-        "SAC", "MRF n=0", "MRF n=2", "MRF n=3", "MRF n=3 advantage", "MRF n=3 shared Q", "MRF n=3 shared Q+pi"
+        "SAC", "MRF n=0", "MRF n=2", "MRF n=3", "MRF n=3 advantage", "MRF n=3 guided+best", "MRF n=3 shared Q",
+        "MRF n=3 shared Q+pi",
     }  # fmt: skip
     sac = rows["SAC"]
     for name, row in rows.items():
@@ -36,4 +37,5 @@ def test_throughput_benchmark_prints_every_model_with_its_ratio_to_sac():
     # FLOPs per step do not depend on the machine: one critic and actor set per component, n + 1 components
     flops = {name: row["MFLOP/step"] for name, row in rows.items()}
     assert flops["MRF n=0"] < flops["MRF n=2"] < flops["MRF n=3"] < flops["MRF n=3 advantage"]
+    assert flops["MRF n=3"] < flops["MRF n=3 guided+best"]  # the guide's and the bootstrap's ratings
     assert flops["MRF n=3 shared Q+pi"] < flops["MRF n=3 shared Q"] < flops["MRF n=3"]
