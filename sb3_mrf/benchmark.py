@@ -94,12 +94,13 @@ PAPER_BOUND_METHOD = "mrf_reg_kl1"
 HUNGRY_THIRSTY_LISTS = {"mrf_5": {"distance_shaping": False}}
 # Transfer beyond Eq. 8 (docs/mrf.md, "Transfer"): mrf.yml's entry under the paper's bound (kl_coef 1), with
 # critic-guided distillation and scheduled behaviour each on or off. mrf_paper is the paper's method as it is;
-# mrf_transfer has both, and the target critic's best-policy bootstrap.
+# mrf_transfer has both; mrf_transfer_best adds the target critic's best-policy bootstrap.
 TRANSFER_METHODS: dict[str, dict[str, str]] = {
     "mrf_paper": {"transfer": "paper", "behaviour": "target", "target_bootstrap": "own"},
     "mrf_guided": {"transfer": "guided", "behaviour": "target", "target_bootstrap": "own"},
     "mrf_scheduled": {"transfer": "paper", "behaviour": "scheduled", "target_bootstrap": "own"},
-    "mrf_transfer": {"transfer": "guided", "behaviour": "scheduled", "target_bootstrap": "best"},
+    "mrf_transfer": {"transfer": "guided", "behaviour": "scheduled", "target_bootstrap": "own"},
+    "mrf_transfer_best": {"transfer": "guided", "behaviour": "scheduled", "target_bootstrap": "best"},
 }
 # What answers "does transfer beat the baselines": the three SAC baselines, the paper, and both mechanisms.
 TRANSFER_SUITE_METHODS = ("sac", "sac_rs", "sac_pbrs", "mrf_paper", "mrf_transfer")
