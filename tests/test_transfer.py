@@ -373,3 +373,23 @@ def test_the_shaping_report_of_sac_has_no_rows(capsys):
     model = MRF("MlpPolicy", env, seed=0, **TINY).learn(40, callback=LambdaLoggerCallback())
     assert model.shaping_report().rows == ()
     assert "Shaping report" not in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_random_walks_report_calls_away_adverse_and_approach_helpful_on_most_seeds():
+    verdicts = []
+    for seed in range(5):
+        model = MRF(
+            "MlpPolicy",
+            "RandomWalk-v0",
+            transfer="guided",
+            behaviour="scheduled",
+            learning_rate=1e-3,
+            reg_coef=10.0,
+            target_entropy=0.15,
+            seed=seed,
+            **{**TINY, "learning_starts": 200, "buffer_size": 10_000, "batch_size": 64},
+        ).learn(3_000)
+        verdicts.append({row.name: row.verdict for row in model.shaping_report().rows})
+    assert sum(v["away"] == "adverse" for v in verdicts) >= 4, verdicts
+    assert sum(v["approach"] == "helpful" for v in verdicts) >= 4, verdicts
