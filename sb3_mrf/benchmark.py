@@ -70,6 +70,9 @@ class EnvSetup:
     :param dense_return: also evaluate pi_o on ``r_o + sum_i f_i`` (Lunar Lander: gymnasium's own return)
     :param small_hyperparams: zoo overrides of the ``small`` budget for every method (e.g. an earlier
         ``learning_starts`` where the yml's would take most of the small budget)
+    :param paper_list_hyperparams: zoo overrides that give the paper's methods (``MRF_METHODS``,
+        ``PAPER_BOUND_METHOD``, ``component_lists``) the paper's own shaping list, where ``mrf.yml``'s entry adds a
+        term beyond it (Hungry-Thirsty's novelty term); the transfer methods keep the entry's list
     :param component_lists: methods that run ``mrf.yml``'s own entry with another shaping list, each
         with the ``env_kwargs`` that select it (Hungry-Thirsty: the paper's MRF_5)
     """
@@ -83,6 +86,7 @@ class EnvSetup:
     methods: tuple[str, ...] = ()
     dense_return: bool = False
     small_hyperparams: dict[str, Any] = field(default_factory=dict)
+    paper_list_hyperparams: dict[str, Any] = field(default_factory=dict)
     component_lists: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
@@ -125,6 +129,7 @@ ENVS: dict[str, EnvSetup] = {
         discrete=True,
         methods=("sac", "sac_rs", *MRF_METHODS, *HUNGRY_THIRSTY_LISTS, *TRANSFER_METHODS, "dqn"),
         component_lists=HUNGRY_THIRSTY_LISTS,
+        paper_list_hyperparams={"env_wrapper": None},
     ),
     # +100 at the goal minus 0.1 a^2: 90 or more is a goal reached at a small energy cost (MRF's target in 20k steps).
     "MountainCarContinuousShaped-v0": EnvSetup(
@@ -298,13 +303,14 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         reg_coef = 0.0 if method == "mrf" else float(entry.get("reg_coef", 1.0))
         fusion = "advantage" if method == "mrf_reg_adv" else "q"
         spec.hyperparams = {"reg_coef": reg_coef, "fusion": fusion, "callback": [diagnostics]}
-        spec.hyperparams.update(TRANSFER_METHODS["mrf_paper"])
+        spec.hyperparams.update({**TRANSFER_METHODS["mrf_paper"], **setup.paper_list_hyperparams})
         if method == PAPER_BOUND_METHOD:
             spec.hyperparams["kl_coef"] = 1.0
     elif method in TRANSFER_METHODS:
         spec.hyperparams = {**TRANSFER_METHODS[method], "kl_coef": 1.0, "callback": [diagnostics]}
     elif method in setup.component_lists:
         spec.hyperparams = {"env_kwargs": setup.component_lists[method], "callback": [diagnostics]}
+        spec.hyperparams.update({**TRANSFER_METHODS["mrf_paper"], **setup.paper_list_hyperparams})
     elif method in HUNGRY_THIRSTY_LISTS:
         raise ValueError(f"{method} is one of Hungry-Thirsty's shaping lists (Sec. 4.2), not defined on {env_id}")
     elif method == "dqn":

@@ -344,3 +344,17 @@ def test_dense_return_callback_scores_r_o_plus_the_shaping(tmp_path):
         expected += r_o + env.unwrapped.state
         done = terminated or truncated
     assert dense["results"][-1, 0] == pytest.approx(expected, abs=1e-4)
+
+
+def test_hungry_thirstys_paper_methods_run_the_papers_list_and_transfer_methods_add_novelty():
+    from sb3_mrf.benchmark import read_zoo_entry
+
+    entry = read_zoo_entry(
+        make_run_spec("HungryThirsty-v0", "mrf_transfer", 0, "small", "out").conf, "HungryThirsty-v0"
+    )
+    assert "CountNoveltyShaping" in str(entry["env_wrapper"])  # the shipped entry explores
+    assert "env_wrapper" not in make_run_spec("HungryThirsty-v0", "mrf_transfer", 0, "small", "out").hyperparams
+    for method in ("mrf", "mrf_reg_adv", "mrf_5"):
+        spec = make_run_spec("HungryThirsty-v0", method, 0, "small", "out")
+        assert spec.hyperparams["env_wrapper"] is None, method
+        assert (spec.hyperparams["transfer"], spec.hyperparams["behaviour"]) == ("paper", "target"), method
