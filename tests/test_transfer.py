@@ -73,19 +73,21 @@ def test_guidance_weight_grows_with_the_preference_and_stops_at_the_margin():
     ratings = th.tensor([[-0.5, -0.995], [-2.0, -3.0], [-1.0, -1.0]])  # [C = 3, B = 2]
     guidance = critic_guidance(ratings, coef=10.0, margin=0.01)
     assert guidance.guide.tolist() == [0, 0]
-    assert guidance.weight.tolist() == pytest.approx([10.0 * (0.5 - 0.01), 0.0])
+    assert guidance.weight.tolist() == pytest.approx([10.0, 0.0])  # 0.5 is past twice the margin: the full weight
     assert guidance.preferred.tolist() == [[1.0, 0.0], [0.0, 0.0]]
 
 
-def test_guidance_weight_is_capped_at_the_coefficient():
+def test_guidance_weight_is_capped_at_the_coefficient_and_ramps_up_between_one_and_two_margins():
     ratings = th.tensor([[100.0], [-1.0]])
     assert critic_guidance(ratings, coef=3.0, margin=0.0).weight.item() == pytest.approx(3.0)
+    ramp = th.tensor([[-0.85, -0.95, -0.75], [-1.0, -1.0, -1.0]])  # preferences 0.15, 0.05, 0.25 over scale 1
+    assert critic_guidance(ramp, coef=2.0, margin=0.1).weight.tolist() == pytest.approx([1.0, 0.0, 2.0])
 
 
 def test_guided_pull_is_the_weighted_kl_to_each_states_guide():
     ratings = th.tensor([[0.0, -2.0], [-2.0, 0.0], [-1.0, -1.0]])  # guide 0 at state 0, guide 1 at state 1
     kl_to_aux = th.tensor([[1.0, 5.0], [7.0, 2.0]])  # [m, B]
-    guidance = critic_guidance(ratings, coef=1.0, margin=0.0)  # preference 1 at both: weight 1
+    guidance = critic_guidance(ratings, coef=1.0, margin=0.01)  # preference 1 at both: weight 1
     assert guided_distillation_loss(kl_to_aux, guidance).item() == pytest.approx((1.0 + 2.0) / 2)
 
 

@@ -38,9 +38,12 @@ def critic_guidance(ratings: th.Tensor, coef: float, margin: float) -> Guidance:
 
     The guide is ``g(s) = argmax_i Q_o(s, a_i)`` over the auxiliaries. Its preference over ``pi_o`` is relative to
     the batch's mean ``|Q_o(s, a_o)|``, so that one ``coef`` and ``margin`` serve any reward scale:
-    ``p(s) = (Q_o(s, a_g) - Q_o(s, a_o)) / mean |Q_o(s, a_o)|``, and ``beta(s) = coef * clip(p(s) - margin, 0, 1)``.
-    ``beta`` is 0 up to the margin (near-identical actions are not "better"), grows with the preference, and falls
-    back to 0 as ``pi_o`` catches up: at ``Q_o``'s optimum nothing pulls.
+    ``p(s) = (Q_o(s, a_g) - Q_o(s, a_o)) / mean |Q_o(s, a_o)|``, and
+    ``beta(s) = coef * clip((p(s) - margin) / margin, 0, 1)``. ``beta`` is 0 up to the margin (near-identical actions
+    are not "better"), grows with the preference to ``coef`` at twice the margin, and falls back to 0 as ``pi_o``
+    catches up: at ``Q_o``'s optimum nothing pulls. (A first design, ``coef * clip(p - margin, 0, 1)``, reached
+    ``coef`` only at a preference of the whole mean ``|Q_o|``, so it barely pulled: on Mountain Car, with a goal
+    worth +100, ``pi_o`` stayed below 0 at 20k steps on the two seeds tried.)
 
     :param ratings: ``Q_o(s, a_c)`` for every component ``c``, auxiliaries first and ``pi_o`` last ``[C, B]``
         (Discrete: ``E_{a ~ pi_c} Q_o(s, a)``); detached
@@ -51,7 +54,7 @@ def critic_guidance(ratings: th.Tensor, coef: float, margin: float) -> Guidance:
     scale = own.abs().mean().clamp(min=1e-6)
     preference = (ratings[:-1] - own) / scale  # [m, B]
     best_preference, guide = preference.max(dim=0)  # [B], [B]
-    weight = coef * (best_preference - margin).clamp(0.0, 1.0)  # [B]
+    weight = coef * ((best_preference - margin) / max(margin, 1e-6)).clamp(0.0, 1.0)  # [B]
     return Guidance(guide, weight, (preference > margin).to(ratings.dtype))
 
 
