@@ -125,6 +125,7 @@ def build_models(args: argparse.Namespace) -> dict[str, BaseAlgorithm]:
     if args.advantage:
         models["MRF n=3 advantage"] = MRF("MlpPolicy", RandomTransitionsEnv(3), fusion="advantage", **common())
     if args.transfer:
+        models["MRF n=3 guided"] = MRF("MlpPolicy", RandomTransitionsEnv(3), transfer="guided", **common())
         models["MRF n=3 guided+best"] = MRF(
             "MlpPolicy", RandomTransitionsEnv(3), transfer="guided", target_bootstrap="best", **common()
         )

@@ -104,3 +104,14 @@ def test_shared_trunks_learn_and_round_trip(make_env, extra, tmp_path):
     assert loaded.critic.shared_trunk and loaded.actor.trunk is not None
     obs = loaded.observation_space.sample()
     assert (loaded.predict(obs, deterministic=True)[0] == model.predict(obs, deterministic=True)[0]).all()
+
+
+@pytest.mark.parametrize("shared_trunk", [False, True])
+def test_target_min_q_at_several_actions_is_the_target_rows_min_q(shared_trunk):
+    from sb3_mrf.mrf.policies import ComponentCritics
+
+    critics = ComponentCritics(5, 2, 1, [16, 16], n_components=4, n_critics=3, activation_fn=th.nn.ReLU,
+                               shared_trunk=shared_trunk)  # fmt: skip
+    features, actions = th.randn(7, 5), th.rand(4, 7, 2) * 2 - 1  # [B, F], [N, B, A]
+    expected = th.stack([critics.min_q(features, actions[n])[-1] for n in range(4)])  # [N, B]
+    th.testing.assert_close(critics.target_min_q_at(features, actions), expected)

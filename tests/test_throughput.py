@@ -24,7 +24,8 @@ def test_throughput_benchmark_prints_every_model_with_its_ratio_to_sac():
         if line.startswith(("SAC", "MRF"))
     }
     assert set(rows) == {
-        "SAC", "MRF n=0", "MRF n=2", "MRF n=3", "MRF n=3 advantage", "MRF n=3 guided+best", "MRF n=3 shared Q",
+        "SAC", "MRF n=0", "MRF n=2", "MRF n=3", "MRF n=3 advantage", "MRF n=3 guided", "MRF n=3 guided+best",
+        "MRF n=3 shared Q",
         "MRF n=3 shared Q+pi",
     }  # fmt: skip
     sac = rows["SAC"]
@@ -37,5 +38,5 @@ def test_throughput_benchmark_prints_every_model_with_its_ratio_to_sac():
     # FLOPs per step do not depend on the machine: one critic and actor set per component, n + 1 components
     flops = {name: row["MFLOP/step"] for name, row in rows.items()}
     assert flops["MRF n=0"] < flops["MRF n=2"] < flops["MRF n=3"] < flops["MRF n=3 advantage"]
-    assert flops["MRF n=3"] < flops["MRF n=3 guided+best"]  # the guide's and the bootstrap's ratings
+    assert flops["MRF n=3"] < flops["MRF n=3 guided"] < flops["MRF n=3 guided+best"]  # the ratings they add
     assert flops["MRF n=3 shared Q+pi"] < flops["MRF n=3 shared Q"] < flops["MRF n=3"]

@@ -97,13 +97,12 @@ def test_guided_pull_is_the_weighted_kl_to_each_states_guide():
     best=st.floats(-0.9, 0.9),
 )
 def test_the_guide_is_never_the_auxiliary_whose_action_q_o_rates_lowest(modes, best):
-    """Through ``rate_component_actions`` on a hand-built critic ``Q_o(s, a) = -(a - best)^2`` (the others: 0)."""
+    """Through ``rate_component_actions`` on a hand-built critic ``Q_o(s, a) = -(a - best)^2``."""
     model = MRF("MlpPolicy", ShapingRewardWrapper(gym.make("Pendulum-v1"), {"a": _zero, "b": _zero, "c": _zero}))
 
     class HandBuiltCritic:
-        def min_q(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
-            q_target = -((actions[:, 0] - best) ** 2)  # [N]
-            return th.stack([th.zeros_like(q_target)] * 3 + [q_target])  # [C, N]
+        def target_min_q_at(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
+            return -((actions[..., 0] - best) ** 2)  # [N, B]
 
     model.critic = HandBuiltCritic()
     mean = th.atanh(th.as_tensor(modes))  # [C, B, A]: pi_c's mode at states b is modes[c, b]
@@ -306,8 +305,8 @@ def test_best_bootstrap_is_the_max_of_pi_os_soft_value_and_q_o_at_the_auxiliary_
     model = MRF("MlpPolicy", ShapingRewardWrapper(gym.make("Pendulum-v1"), {"a": _zero, "b": _zero}))
 
     class HandBuiltCritic:
-        def min_q(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
-            return th.stack([th.zeros(len(actions))] * 2 + [actions[:, 0]])  # Q_o(s, a) = a
+        def target_min_q_at(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
+            return actions[..., 0]  # Q_o(s, a) = a, [N, B]
 
     modes = th.tensor([[0.5, -0.5], [0.2, -0.8], [0.0, 0.0]])  # [C, B]: auxiliary 0 best at state 0, 1 at state 1
     mean = th.atanh(modes).unsqueeze(-1)  # [C, B, 1]

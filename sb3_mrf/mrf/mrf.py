@@ -808,11 +808,7 @@ class MRF(OffPolicyAlgorithm):
                 q_target = critic.min_q(features)[-1]  # [B, n]
                 return q_target.gather(-1, log_probs.argmax(dim=-1).T).T  # [C, B]
             mean = self.actor(features)[0] if outputs is None else outputs.mean  # [C, B, A]
-            n_components, batch_size = mean.shape[:2]
-            modes = th.tanh(mean).reshape(n_components * batch_size, -1)  # [C * B, A]
-            # Every component's critics at every component's mode; the target's row is Q_o at each mode.
-            q_values = critic.min_q(features.repeat(n_components, 1), modes)  # [C, C * B]
-            return q_values[-1].view(n_components, batch_size)
+            return critic.target_min_q_at(features, th.tanh(mean))  # [C, B]
 
     def _temperature_loss(self, expected_log_prob: th.Tensor) -> th.Tensor:
         """

@@ -176,6 +176,31 @@ class ComponentCritics(nn.Module):
         """Clipped double-Q: the minimum over each component's ensemble, ``[C, B]`` (Discrete ``[C, B, n_actions]``)."""
         return self(features, actions).min(dim=1).values
 
+    def target_min_q_at(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        """
+        ``min_k Q_{o,k}(s, a)`` of the target component (the last) alone, at several actions per state (Box).
+
+        Only the target's ``K`` members run, through their slices of the stacked weights, so rating ``N`` actions
+        costs ``N / C`` of a forward pass of every component at them. With ``shared_trunk`` every head runs.
+
+        :param features: ``[B, F]``
+        :param actions: ``[N, B, A]``
+        :return: ``[N, B]``
+        """
+        n_actions, batch_size = actions.shape[:2]
+        features = features.repeat(n_actions, 1)  # [N * B, F]
+        actions = actions.reshape(n_actions * batch_size, -1)  # [N * B, A]
+        if self.shared_trunk:
+            return self.min_q(features, actions)[-1].view(n_actions, batch_size)
+        target_members = slice((self.n_components - 1) * self.n_critics, None)
+        hidden = th.cat([features, actions], dim=-1).expand(self.n_critics, -1, -1)  # [K, N * B, F + A]
+        for layer in self.q_net:
+            if isinstance(layer, BatchedLinear):
+                hidden = th.baddbmm(layer.bias[target_members], hidden, layer.weight[target_members])
+            else:
+                hidden = layer(hidden)
+        return hidden.squeeze(-1).min(dim=0).values.view(n_actions, batch_size)
+
 
 class ComponentPolicyNetworks(nn.Module):
     """
