@@ -133,8 +133,12 @@ class LambdaLoggerCallback(BaseCallback):
         if not self.report or self._reported or self.model.n_auxiliary == 0:
             return
         self._reported = True
-        if self.eval_env is None:
-            self.eval_env = registered_eval_env(self.training_env, self.model.seed)
-        if self.eval_env is not None and self._last_evaluation_step != self.num_timesteps:
-            self.evaluate_components()
+        if self._last_evaluation_step != self.num_timesteps:
+            # A registered copy for the report only: setting it as eval_env would start periodic evaluations
+            # in a later learn() call.
+            eval_env = (
+                self.eval_env if self.eval_env is not None else registered_eval_env(self.training_env, self.model.seed)
+            )
+            if eval_env is not None:
+                self.model.component_returns = evaluate_components(self.model, eval_env, self.n_eval_episodes)
         print(self.model.shaping_report())
