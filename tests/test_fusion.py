@@ -17,6 +17,7 @@ from sb3_mrf.mrf.fusion import (
     disagreement_mask,
     distillation_bound,
     fuse,
+    mean_over_unguarded_states,
     similarity_penalty,
     solve_fusion_weights,
 )
@@ -120,12 +121,19 @@ def test_log_confidences_are_log_lambda(case):
     th.testing.assert_close(fusion.log_confidences[positive], th.log(fusion.confidences[positive]))
 
 
+def assert_finite_fusion(fusion: Fusion) -> None:
+    """Every value finite, but log lambda, which is -inf exactly where lambda = 0 (subnormal lambda: floored)."""
+    for name in ("weights", "confidences", "scaled_values"):
+        assert th.all(th.isfinite(getattr(fusion, name))), name
+    tiny = th.finfo(fusion.confidences.dtype).tiny
+    th.testing.assert_close(fusion.log_confidences.exp(), fusion.confidences, rtol=1e-12, atol=tiny)
+    assert th.equal(th.isneginf(fusion.log_confidences), fusion.confidences == 0)
+
+
 @given(fusion_cases(aux_elements=st.floats(-PIVOT_GUARD, PIVOT_GUARD)))
 def test_weights_finite_when_every_aux_q_is_near_zero(case):
     aux_values, target_values, free_weights = case
-    fusion = fuse(th.cat([aux_values, target_values.unsqueeze(0)]), free_weights)
-    for name, tensor in fusion._asdict().items():
-        assert th.all(th.isfinite(tensor)), name
+    assert_finite_fusion(fuse(th.cat([aux_values, target_values.unsqueeze(0)]), free_weights))
 
 
 @pytest.mark.parametrize("n_aux", [1, 2, 5])
@@ -134,9 +142,7 @@ def test_weights_finite_when_every_aux_q_is_exactly_zero(n_aux: int, target: flo
     aux_values = th.zeros(n_aux, 4, dtype=th.float64)
     target_values = th.full((4,), target, dtype=th.float64)
     free_weights = th.linspace(-2.0, 2.0, (n_aux - 1) * 4, dtype=th.float64).view(n_aux - 1, 4)
-    fusion = fuse(th.cat([aux_values, target_values.unsqueeze(0)]), free_weights)
-    for name, tensor in fusion._asdict().items():
-        assert th.all(th.isfinite(tensor)), name
+    assert_finite_fusion(fuse(th.cat([aux_values, target_values.unsqueeze(0)]), free_weights))
 
 
 # Dyadic values (multiples of 2^-8 below 2^32): float64 adds and subtracts them exactly, so invariance
@@ -227,7 +233,7 @@ def test_distillation_bound_discrete_by_hand():
     fusion_at_sample = Fusion(
         weights=th.zeros(2, 1, 3, dtype=th.float64),  # unused by the bound
         confidences=th.tensor([confidences], dtype=th.float64).transpose(0, 1),
-        log_confidences=th.log(th.tensor([confidences], dtype=th.float64).transpose(0, 1).clamp(min=1e-12)),
+        log_confidences=th.log(th.tensor([confidences], dtype=th.float64).transpose(0, 1)),
         scaled_values=th.tensor([scaled], dtype=th.float64).transpose(0, 1),
     )
     bound = distillation_bound(
@@ -404,3 +410,65 @@ def test_with_one_auxiliary_the_bound_is_sac_on_q_o_plus_the_kl_beyond_the_paper
     )
     sac_objective = (pi_o * (log_pi_o - q / alpha)).sum()
     assert bound.item() == pytest.approx((sac_objective + (kl_coef - 1) * kl).item(), rel=1e-9, abs=1e-9)
+
+
+def test_a_component_with_lambda_exactly_zero_leaves_the_bound_in_closed_form():
+    # m = 2, z = 0: the non-pivot weight is 0, so lambda = (1, 0) and q_1 = Q_o. The bound is then exactly
+    # KL_1 + log pi_1(a) - Q_o / alpha; a floored log lambda_2 = log 1e-12 = -27.6 would dominate it once
+    # Q_o / alpha > 27.6.
+    target_q, alpha = 60.0, 1.0
+    values = th.tensor([[2.0], [-1.0], [target_q]], dtype=th.float64, requires_grad=True)
+    free_weights = th.zeros(1, 1, dtype=th.float64, requires_grad=True)
+    fusion = fuse(values, free_weights)
+    assert fusion.confidences[:, 0].tolist() == [1.0, 0.0]
+    kl_to_aux = th.tensor([[0.2], [1.5]], dtype=th.float64)
+    aux_log_prob = th.tensor([[-1.0], [0.3]], dtype=th.float64)
+    aux_ent_coef = th.full((2,), alpha, dtype=th.float64)
+
+    bound = distillation_bound(fusion.confidences, kl_to_aux, fusion, aux_log_prob, aux_ent_coef)
+
+    assert bound.item() == pytest.approx(0.2 + -1.0 - target_q / alpha, rel=1e-12)
+    bound.sum().backward()
+    assert th.all(th.isfinite(values.grad)) and th.all(th.isfinite(free_weights.grad))
+
+
+@given(fusion_cases(aux_elements=st.floats(-PIVOT_GUARD / 2, PIVOT_GUARD / 2), target_elements=st.floats(0.5, 1e3)))
+def test_states_where_every_aux_q_is_near_zero_are_marked_guarded(case):
+    # There no finite w meets Eq. 1 (sum_i w_i Q_i is at most m |w| guard / 2, far from Q_o >= 0.5 here).
+    aux_values, target_values, free_weights = case
+    fusion = fuse(th.cat([aux_values, target_values.unsqueeze(0)]), free_weights)
+    assert fusion.guarded.shape == target_values.shape
+    assert th.all(fusion.guarded)
+
+
+@given(fusion_cases(aux_elements=st.floats(PIVOT_GUARD, 1e6) | st.floats(-1e6, -PIVOT_GUARD)))
+def test_the_constraint_holds_wherever_the_fusion_is_not_guarded(case):
+    aux_values, target_values, free_weights = case
+    fusion = fuse(th.cat([aux_values, target_values.unsqueeze(0)]), free_weights)
+    assert not fusion.guarded.any()
+    fused = (fusion.confidences * fusion.scaled_values).sum(dim=0)
+    assert th.all((fused - target_values).abs() <= rounding_tolerance(fusion.weights, aux_values, target_values))
+
+
+def test_the_mean_over_unguarded_states_drops_the_guarded_ones_and_their_gradient():
+    per_state = th.tensor([1.0, 2.0, 1e30, 3.0], dtype=th.float64, requires_grad=True)
+    guarded = th.tensor([False, False, True, False])
+    mean = mean_over_unguarded_states(per_state, guarded)
+    assert mean.item() == pytest.approx(2.0)
+    mean.backward()
+    assert per_state.grad.tolist() == [1 / 3, 1 / 3, 0.0, 1 / 3]
+    # Every state guarded: no distillation at all, not a NaN.
+    assert mean_over_unguarded_states(per_state, th.ones(4, dtype=th.bool)).item() == 0.0
+
+
+@pytest.mark.parametrize("n_aux", [1, 3])
+def test_the_constraint_holds_with_shaping_values_a_million_times_q_o(n_aux: int):
+    # float32 critic values, as MRF's critics give them: aux values ~1e6, Q_o ~1, z ~1. In float32 the pivot's
+    # Q_o - sum_j z_j Q_j loses Q_o to rounding (about 0.06 of it per 1e6); the fusion runs in float64.
+    generator = th.Generator().manual_seed(0)
+    aux_values = 1e6 * (1 + th.rand(n_aux, 64, generator=generator))  # [m, B]
+    target_values = th.rand(64, generator=generator) + 0.5  # [B]
+    free_weights = th.randn(n_aux - 1, 64, generator=generator)  # [m - 1, B]
+    fusion = fuse(th.cat([aux_values, target_values.unsqueeze(0)]), free_weights)
+    fused = (fusion.confidences * fusion.scaled_values).sum(dim=0)
+    th.testing.assert_close(fused, target_values.double(), rtol=1e-6, atol=0)

@@ -3,8 +3,12 @@
 Shapes: the component axis leads. ``m`` is the number of auxiliary components, ``S`` any trailing
 sample shape (``[batch]`` for Box actions, ``[batch, n_actions]`` for Discrete ones). Equation numbers
 are the paper's; "spec" is ``MRF_SPEC.md``, the project's agreed reading of every equation.
+
+The fusion runs in float64 (``FUSION_DTYPE``): with a shaping term 1e6 times ``r_o``, float32's 7 digits
+would lose ``Q_o`` in ``Q_o - sum_j z_j Q_j`` (docs/mrf.md, "No silent failure").
 """
 
+import math
 from typing import NamedTuple
 
 import torch as th
@@ -14,8 +18,8 @@ import torch as th
 PIVOT_GUARD = 1e-3
 # The penalties of Eq. 5's regulariser on a masked weight: the paper's w^2, or |w| (beyond the paper).
 REG_NORMS = ("squared", "absolute")
-# lambda is floored at this inside a log, to keep log(0) out of the graph.
-_TINY = 1e-12
+# Eq. 1-4 are solved in this dtype, whatever the critics' (see the module docstring).
+FUSION_DTYPE = th.float64
 
 
 class Fusion(NamedTuple):
@@ -23,8 +27,10 @@ class Fusion(NamedTuple):
 
     weights: th.Tensor  # w, with sum_i w_i Q_i = Q_o (Eq. 1)
     confidences: th.Tensor  # lambda, non-negative, summing to 1 over components (Eq. 2)
-    log_confidences: th.Tensor  # log lambda, floored at log(_TINY)
-    scaled_values: th.Tensor  # q, with sum_i lambda_i q_i = Q_o (Eq. 2)
+    log_confidences: th.Tensor  # log lambda, -inf where lambda = 0
+    scaled_values: th.Tensor  # q, with sum_i lambda_i q_i = Q_o (Eq. 2) where not `guarded`
+    # [*S] bool, set by `fuse`: every |Q_i| is below the pivot guard, so that no finite w meets Eq. 1 there.
+    guarded: th.Tensor | None = None
 
 
 def guard_from_zero(values: th.Tensor, guard: float = PIVOT_GUARD) -> th.Tensor:
@@ -83,7 +89,10 @@ def confidences_and_scaled_values(weights: th.Tensor, aux_values: th.Tensor) -> 
     degenerate = total == 0  # [*S]
     safe_total = th.where(degenerate, th.ones_like(total), total)
     confidences = th.where(degenerate, 1.0 / n_aux, abs_weights / safe_total)  # [m, *S]
-    log_confidences = th.log(confidences.clamp(min=_TINY))  # [m, *S]
+    # log 0 = -inf drops a muted component from Eq. 8's log-sum (logsumexp handles it). The log is taken of a
+    # clamped copy, so that its derivative 1 / lambda is finite where the -inf branch is selected.
+    positive = confidences > 0  # [m, *S]
+    log_confidences = th.where(positive, th.log(confidences.clamp(min=th.finfo(confidences.dtype).tiny)), -math.inf)
     scaled_values = aux_values * th.sign(weights) * total  # [m, *S]
     return Fusion(weights, confidences, log_confidences, scaled_values)
 
@@ -117,18 +126,25 @@ def fuse(
     units (``q_i * scale_o``), so that ``sum_i lambda_i q_i = A_o = Q_o - b_o``, the SAC target up to a
     function of ``s`` (spec).
 
+    Every input is cast to ``FUSION_DTYPE`` and so is every output. Where every ``|Q_i|`` is below
+    ``PIVOT_GUARD`` (``guarded``) the guarded pivot keeps ``w`` finite but no ``w`` meets Eq. 1: the caller
+    drops those samples from the distillation.
+
     :param values: ``[Q_1 .. Q_m, Q_o]`` ``[m + 1, *S]``
     :param free_weights: ``z`` ``[m - 1, *S]``
     :param baseline: ``b_c(s)``, broadcastable to ``values``, or None
     :param scale: per-component scale ``[m + 1]`` (advantage fusion only)
     """
+    values, free_weights = values.to(FUSION_DTYPE), free_weights.to(FUSION_DTYPE)
     if baseline is None:
         fused = values
     else:
         assert scale is not None, "the advantage fusion needs a scale per component"
-        fused = advantages(values, baseline, scale)
+        scale = scale.to(FUSION_DTYPE)
+        fused = advantages(values, baseline.to(FUSION_DTYPE), scale)
     weights = solve_fusion_weights(fused[:-1], fused[-1], free_weights)
     fusion = confidences_and_scaled_values(weights, fused[:-1])
+    fusion = fusion._replace(guarded=(fused[:-1].abs() < PIVOT_GUARD).all(dim=0))  # [*S]
     if baseline is not None:
         fusion = fusion._replace(scaled_values=fusion.scaled_values * scale[-1])
     return fusion
@@ -186,6 +202,21 @@ def distillation_bound(
     if action_weights is not None:
         log_mixture = (action_weights * log_mixture).sum(dim=-1)  # [B]
     return kl_term + log_mixture
+
+
+def mean_over_unguarded_states(per_state: th.Tensor, guarded: th.Tensor) -> th.Tensor:
+    """
+    The mean of a per-state loss over the states where Eq. 1 holds, i.e. not ``guarded`` (0 if none is).
+
+    Where every ``|Q_i|`` is below ``PIVOT_GUARD`` no finite ``w`` meets ``sum_i w_i Q_i = Q_o``, so Eq. 8 there
+    would distil towards a ``Q_o`` the fusion does not reproduce: such states are dropped, not guessed.
+
+    :param per_state: ``[B]``
+    :param guarded: ``[B]`` bool
+    """
+    kept = ~guarded  # [B]
+    # `where`, not a product: a guarded state's loss may be large, and it must add no gradient at all.
+    return th.where(kept, per_state, th.zeros_like(per_state)).sum() / kept.sum().clamp(min=1)
 
 
 def disagreement_mask(aux_gradients: th.Tensor, target_gradient: th.Tensor) -> th.Tensor:

@@ -26,6 +26,7 @@ from sb3_mrf.mrf.fusion import (
     distillation_bound,
     fuse,
     gradient_cosine_similarity,
+    mean_over_unguarded_states,
     similarity_penalty,
 )
 from sb3_mrf.mrf.policies import (
@@ -78,6 +79,22 @@ ADVANTAGE_SCALE_RATE = 0.01
 DISCRETE_TARGET_ENTROPY_FRACTION = 0.5
 ORIGINAL_AUXILIARY_NAME = "original"
 TARGET_NAME = "target"
+# What to try when a quantity turns NaN or infinite (docs/mrf.md, "No silent failure").
+_SCALE_FIX = "scale the shaping term down, or normalise the rewards with VecNormalize(norm_reward=True)"
+_RATE_FIX = "lower learning_rate"
+NON_FINITE_FIXES = {
+    "reward r_o + f_c": _SCALE_FIX,
+    "temperature alpha_c": f"{_RATE_FIX}, or set a fixed ent_coef",
+    "critic value Q_c(s, a)": f"{_SCALE_FIX}, or {_RATE_FIX}",
+    "target critic value": f"{_SCALE_FIX}, or {_RATE_FIX}",
+    "policy output": _RATE_FIX,
+    "advantage scale": f"{_SCALE_FIX}, or {_RATE_FIX}",
+    "lambda": f"{_RATE_FIX} (the lambda calculator's), or {_SCALE_FIX}",
+}
+
+
+class NonFiniteTrainingError(RuntimeError):
+    """A loss of ``MRF.train`` is NaN or infinite; the message names the component, the quantity and the step."""
 
 
 def read_shaping_names(env: VecEnv) -> tuple[str, ...]:
@@ -643,7 +660,10 @@ class MRF(OffPolicyAlgorithm):
             free_weights = self.lambda_net(features, actions)  # [m - 1, *S]
         else:
             free_weights = q_values.new_zeros(0, *q_values.shape[1:])
-        scale = th.nan_to_num(self.policy.advantage_scale, nan=1.0)
+        # NaN marks a scale never measured (before the first gradient step); a scale that a bad batch made
+        # non-finite is stopped by `_check_finite` in `train`, never replaced here.
+        scale = self.policy.advantage_scale
+        scale = th.where(th.isnan(scale), th.ones_like(scale), scale)
         return fuse(q_values, free_weights, baseline, scale if baseline is not None else None)
 
     def _values_and_action_gradients(self, features: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
@@ -718,14 +738,16 @@ class MRF(OffPolicyAlgorithm):
             self._distillation_temperatures(ent_coef),
             kl_coef=self.kl_coef,
         )  # [B]
-        mask = disagreement_mask(mode_grads[:n_aux], mode_grads[-1])  # [m, B]
+        guarded = fusion_at_mode.guarded | fusion_at_sample.guarded  # [B]
+        mask = disagreement_mask(mode_grads[:n_aux], mode_grads[-1]) * ~guarded  # [m, B]
         regulariser = similarity_penalty(fusion_at_mode.weights, mask, norm=self.reg_norm)
         diagnostics = {
             "lambda": fusion_at_mode.confidences.detach().mean(dim=1),
             "similarity": gradient_cosine_similarity(mode_grads[:n_aux], mode_grads[-1]).mean(dim=1),
+            "pivot_guarded_fraction": guarded.float().mean(),
         }
         guidance_loss = self._guidance(features, outputs, kl_to_aux, diagnostics)
-        return bound.mean(), regulariser, guidance_loss, diagnostics
+        return mean_over_unguarded_states(bound, guarded), regulariser, guidance_loss, diagnostics
 
     def _categorical_target_policy_loss(
         self, features: th.Tensor, log_probs: th.Tensor, ent_coef: th.Tensor
@@ -760,15 +782,17 @@ class MRF(OffPolicyAlgorithm):
             action_weights=target_probs,
             kl_coef=self.kl_coef,
         )  # [B]
+        guarded = fusion.guarded.any(dim=-1)  # a state with any guarded action is dropped [B]
         centred = q_values - q_values.mean(dim=-1, keepdim=True)  # [C, B, n]
-        mask = disagreement_mask(centred[:n_aux], centred[-1])  # [m, B]
+        mask = disagreement_mask(centred[:n_aux], centred[-1]) * ~guarded  # [m, B]
         regulariser = similarity_penalty(fusion.weights, mask, action_weights=mode_weights, norm=self.reg_norm)
         diagnostics = {
             "lambda": mode_confidences.detach().mean(dim=1),
             "similarity": gradient_cosine_similarity(centred[:n_aux], centred[-1]).mean(dim=1),
+            "pivot_guarded_fraction": guarded.float().mean(),
         }
         guidance_loss = self._guidance(features, CategoricalOutputs(log_probs), kl_to_aux, diagnostics)
-        return bound.mean(), regulariser, guidance_loss, diagnostics
+        return mean_over_unguarded_states(bound, guarded), regulariser, guidance_loss, diagnostics
 
     def _guidance(
         self, features: th.Tensor, outputs: PolicyOutputs, kl_to_aux: th.Tensor, diagnostics: dict[str, th.Tensor]
@@ -866,6 +890,7 @@ class MRF(OffPolicyAlgorithm):
 
             # 1. Critics of every component.
             critic_loss, diversity = self._critic_loss(data, features, next_features, ent_coef)
+            self._check_finite("critic", critic_loss, data, gradient_step)
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
@@ -891,6 +916,7 @@ class MRF(OffPolicyAlgorithm):
                         losses["guidance_loss"].append(guidance_loss.item())
                     for key, value in step_diagnostics.items():
                         diagnostics[key].append(value.cpu().numpy())
+            self._check_finite("policy", policy_loss, data, gradient_step)
             self.actor.optimizer.zero_grad()
             if self.lambda_net is not None:
                 self.lambda_net.optimizer.zero_grad()
@@ -903,6 +929,7 @@ class MRF(OffPolicyAlgorithm):
             # 5. Temperatures.
             if self.ent_coef_optimizer is not None:
                 ent_coef_loss = self._temperature_loss(expected_log_prob)
+                self._check_finite("temperature", ent_coef_loss, data, gradient_step)
                 self.ent_coef_optimizer.zero_grad()
                 ent_coef_loss.backward()
                 self.ent_coef_optimizer.step()
@@ -921,6 +948,65 @@ class MRF(OffPolicyAlgorithm):
         self.logger.record("train/ent_coef", float(ent_coefs[-1]))
         for key, values in losses.items():
             self.logger.record(f"train/{key}", np.mean(values))
+        if "pivot_guarded_fraction" in self.fusion_stats:
+            self.logger.record("train/pivot_guarded_fraction", float(self.fusion_stats["pivot_guarded_fraction"]))
+
+    def _check_finite(
+        self, loss_name: str, loss: th.Tensor, data: MultiRewardReplayBufferSamples, gradient_step: int
+    ) -> None:
+        """
+        Stop before an optimizer step spreads a NaN or inf in ``loss`` to every weight: one ``isfinite`` per loss,
+        and ``_diagnose_non_finite`` only when it fails. The advantage scale is checked with the policy loss.
+
+        :raises NonFiniteTrainingError: naming the component, the quantity and the gradient step
+        """
+        checked = loss.detach()
+        if loss_name == "policy" and self.fusion == "advantage" and self.n_auxiliary > 0:
+            checked = checked + self.policy.advantage_scale.sum()
+        if th.isfinite(checked).item():
+            return
+        step = self._n_updates + gradient_step
+        quantity, component = self._diagnose_non_finite(data)
+        where = f"the {quantity} of component '{component}'" if quantity else f"the {loss_name} loss itself"
+        fix = NON_FINITE_FIXES.get(quantity, f"{_SCALE_FIX}, or {_RATE_FIX}")
+        raise NonFiniteTrainingError(
+            f"Non-finite training at gradient step {step}: {where} is NaN or infinite (the {loss_name} loss is "
+            f"{loss.item()}). Likely fix: {fix}. See docs/mrf.md, 'No silent failure'."
+        )
+
+    def _diagnose_non_finite(self, data: MultiRewardReplayBufferSamples) -> tuple[str, str]:
+        """
+        The first quantity, in the order one feeds the next, that is non-finite on ``data``, and the first component
+        where it is: ``("", "")`` when all are finite (then the loss itself overflowed).
+        """
+        with th.no_grad():
+            features = self.policy.features(data.observations)  # [B, F]
+            next_features = self.policy.features(data.next_observations)  # [B, F]
+            ent_coef = self._ent_coefs()  # [C]
+            if self.policy.discrete:
+                critic_values, policy_outputs = self.critic(features), self.actor(features)  # [C, K, B, n], [C, B, n]
+            else:
+                critic_values, policy_outputs = self.critic(features, data.actions), self.actor(features)[0]
+            quantities = {
+                "reward r_o + f_c": self._component_rewards(data),  # [C, B]
+                "temperature alpha_c": ent_coef,  # [C]
+                "critic value Q_c(s, a)": critic_values,
+                "target critic value": self._soft_state_values(next_features, self.critic_target, ent_coef)[0],
+                "policy output": policy_outputs,
+            }
+            if self.fusion == "advantage":
+                quantities["advantage scale"] = self.policy.advantage_scale  # [C]
+            if self.n_auxiliary > 0 and self.policy.discrete:
+                q_values = self.critic.min_q(features)  # [C, B, n]
+                quantities["lambda"] = self._fuse(features, None, q_values, None).confidences  # [m, B, n]
+            elif self.n_auxiliary > 0:
+                mode = th.tanh(policy_outputs[-1])  # [B, A]
+                quantities["lambda"] = self._fuse(features, mode, self.critic.min_q(features, mode), None).confidences
+        for quantity, values in quantities.items():
+            finite = th.isfinite(values).reshape(values.shape[0], -1).all(dim=1)  # [C] (lambda: [m])
+            if not finite.all():
+                return quantity, self.component_names[int((~finite).nonzero()[0])]
+        return "", ""
 
     def lambda_weights(self, observation: np.ndarray) -> np.ndarray:
         """
