@@ -1,11 +1,14 @@
 """The vector-reward replay buffer: SB3's ``ReplayBuffer`` plus the shaping rewards of every transition."""
 
+import warnings
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_mrf.wrappers import SHAPING_INFO_KEY
@@ -56,6 +59,78 @@ def shaping_rewards_from_infos(infos: list[dict[str, Any]], n_shaping: int) -> n
     return np.stack(rows)
 
 
+# The attribute of a VecNormalize that holds the component statistics, so that VecNormalize.save keeps them.
+COMPONENT_RETURNS_ATTR = "mrf_component_returns"
+# Warn (once per component) when more than this share of a component's sampled rewards is clipped...
+CLIP_WARNING_FRACTION = 0.05
+# ...counted over at least this many samples.
+CLIP_WARNING_MIN_SAMPLES = 1000
+
+
+class ComponentReturnNormalizer:
+    """
+    ``VecNormalize``'s reward normalisation, once per auxiliary component, of its whole reward ``r_o + f_i``.
+
+    As ``VecNormalize`` does for ``r_o``: a running discounted return per sub-env and component, reset at every
+    episode end, whose variance scales the component's reward, clipped to ``+-clip_reward`` as a whole. Dividing
+    ``r_o + f_i`` by one positive number keeps component ``i``'s task (Eq. 6's ``r_o + f_i``) the same task; dividing
+    ``r_o`` and ``f_i`` by different numbers would change the mix. See docs/mrf.md, "VecNormalize".
+
+    :param shaping_names: the components' names, for the clipping warning
+    :param n_envs: the number of sub-envs
+    """
+
+    def __init__(self, shaping_names: Sequence[str], n_envs: int):
+        self.shaping_names = tuple(shaping_names)
+        n_shaping = len(self.shaping_names)
+        self.return_rms = RunningMeanStd(shape=(n_shaping,))
+        self.returns = np.zeros((n_envs, n_shaping))
+        self.gamma, self.clip_reward, self.epsilon = 0.99, 10.0, 1e-8  # VecNormalize's defaults, until `follow`
+        self.n_clipped = np.zeros(n_shaping, dtype=np.int64)
+        self.n_sampled = np.zeros(n_shaping, dtype=np.int64)
+        self.warned = np.zeros(n_shaping, dtype=bool)
+
+    def follow(self, vec_normalize: VecNormalize, reset_returns: bool) -> None:
+        """Take ``vec_normalize``'s discount, clip bound and epsilon; zero the running returns where it did."""
+        self.gamma, self.clip_reward, self.epsilon = (
+            vec_normalize.gamma,
+            vec_normalize.clip_reward,
+            vec_normalize.epsilon,
+        )
+        if reset_returns or self.returns.shape[0] != vec_normalize.num_envs:
+            self.returns = np.zeros((vec_normalize.num_envs, len(self.shaping_names)))
+
+    def update(self, rewards: np.ndarray, shaping_rewards: np.ndarray, dones: np.ndarray) -> None:
+        """
+        One step of every sub-env, raw (``VecNormalize._update_reward`` per component).
+
+        :param rewards: ``r_o`` ``[n_envs]``
+        :param shaping_rewards: ``f`` ``[n_envs, n]``
+        :param dones: ``[n_envs]``
+        """
+        self.returns = self.returns * self.gamma + (rewards.reshape(-1, 1) + shaping_rewards)  # [n_envs, n]
+        self.return_rms.update(self.returns)
+        self.returns[np.asarray(dones, dtype=bool)] = 0.0
+
+    def normalize(self, component_rewards: np.ndarray) -> np.ndarray:
+        """``clip((r_o + f_i) / std_i)`` ``[batch, n]``, counting the clipped ones and warning once per component."""
+        scaled = component_rewards / np.sqrt(self.return_rms.var + self.epsilon)  # [batch, n]
+        self.n_clipped += (np.abs(scaled) > self.clip_reward).sum(axis=0)
+        self.n_sampled += scaled.shape[0]
+        fraction = self.n_clipped / np.maximum(self.n_sampled, 1)  # [n]
+        for index in np.flatnonzero(
+            (fraction > CLIP_WARNING_FRACTION) & (self.n_sampled >= CLIP_WARNING_MIN_SAMPLES) & ~self.warned
+        ):
+            self.warned[index] = True
+            warnings.warn(
+                f"VecNormalize clips {fraction[index]:.0%} of the sampled rewards r_o + f of component "
+                f"'{self.shaping_names[index]}' at +-{self.clip_reward}: its critic learns a clipped reward. Raise "
+                "VecNormalize's clip_reward, or scale the shaping term to the size of r_o.",
+                stacklevel=2,
+            )
+        return np.clip(scaled, -self.clip_reward, self.clip_reward)
+
+
 class MultiRewardReplayBuffer(ReplayBuffer):
     """
     SB3's ``ReplayBuffer`` that also stores the ``n`` shaping rewards of every transition.
@@ -65,8 +140,10 @@ class MultiRewardReplayBuffer(ReplayBuffer):
     than SB3's. Terminal steps, time-limit truncations, ``optimize_memory_usage`` and ``n_envs > 1`` are
     handled by the parent, and the shaping rewards follow the same ``(pos, env)`` rows.
 
-    With ``VecNormalize``, the sample's shaping rewards are normalised like the reward (divided by the
-    same running return std and clipped to the same bound), so that ``r_o + f_i`` keeps one scale.
+    With ``VecNormalize(norm_reward=True)`` each auxiliary component's reward ``r_o + f_i`` is normalised as a
+    whole by its own running return statistics (``ComponentReturnNormalizer``, shared with the VecNormalize by
+    ``normalize_components_with``): the sample's ``rewards`` are ``r_o`` as VecNormalize normalises it, and its
+    ``shaping_rewards`` are what ``rewards + shaping_rewards`` needs to be the normalised component reward.
 
     :param n_shaping: ``n``, the number of shaping rewards
     (every other parameter is ``ReplayBuffer``'s)
@@ -94,6 +171,24 @@ class MultiRewardReplayBuffer(ReplayBuffer):
         )
         self.n_shaping = n_shaping
         self.shaping_rewards = np.zeros((self.buffer_size, self.n_envs, n_shaping), dtype=np.float32)
+        self.component_returns: ComponentReturnNormalizer | None = None
+
+    def normalize_components_with(
+        self, vec_normalize: VecNormalize, shaping_names: Sequence[str], reset_returns: bool = True
+    ) -> None:
+        """
+        Normalise each component's reward by its own statistics, kept on ``vec_normalize`` itself, so that
+        ``VecNormalize.save`` and ``VecNormalize.load`` keep them with its own ``ret_rms``. A VecNormalize that
+        holds none yet takes this buffer's (a loaded replay buffer's), or new ones.
+
+        :param reset_returns: whether the env was reset, so that the running returns start again (as VecNormalize's)
+        """
+        normalizer = vec_normalize.__dict__.get(COMPONENT_RETURNS_ATTR) or self.component_returns
+        if normalizer is None or normalizer.shaping_names != tuple(shaping_names):
+            normalizer = ComponentReturnNormalizer(shaping_names, vec_normalize.num_envs)
+        normalizer.follow(vec_normalize, reset_returns)
+        setattr(vec_normalize, COMPONENT_RETURNS_ATTR, normalizer)
+        self.component_returns = normalizer
 
     def add(
         self,
@@ -105,7 +200,10 @@ class MultiRewardReplayBuffer(ReplayBuffer):
         infos: list[dict[str, Any]],
     ) -> None:
         # Read and check before the parent moves `pos` on.
-        self.shaping_rewards[self.pos] = shaping_rewards_from_infos(infos, self.n_shaping)
+        shaping_rewards = shaping_rewards_from_infos(infos, self.n_shaping)  # [n_envs, n]
+        self.shaping_rewards[self.pos] = shaping_rewards
+        if self.component_returns is not None:
+            self.component_returns.update(reward, shaping_rewards, done)
         super().add(obs, next_obs, action, reward, done, infos)
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> MultiRewardReplayBufferSamples:
@@ -118,12 +216,31 @@ class MultiRewardReplayBuffer(ReplayBuffer):
             next_obs = self.next_observations[batch_inds, env_indices, :]
         # Only terminations stop the bootstrap: time-limit truncations bootstrap, as in SB3.
         dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
+        rewards = self.rewards[batch_inds, env_indices].reshape(-1, 1)  # [batch, 1]
+        normalized_rewards = self._normalize_reward(rewards, env)  # [batch, 1]
         data = (
             self._normalize_obs(self.observations[batch_inds, env_indices, :], env),
             self.actions[batch_inds, env_indices, :],
             self._normalize_obs(next_obs, env),
             dones.reshape(-1, 1),
-            self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env),
-            self._normalize_reward(self.shaping_rewards[batch_inds, env_indices, :], env),
+            normalized_rewards,
+            self._normalize_shaping(rewards, self.shaping_rewards[batch_inds, env_indices, :], normalized_rewards, env),
         )
         return MultiRewardReplayBufferSamples(*tuple(map(self.to_torch, data)))
+
+    def _normalize_shaping(
+        self, rewards: np.ndarray, shaping_rewards: np.ndarray, normalized_rewards: np.ndarray, env: VecNormalize | None
+    ) -> np.ndarray:
+        """
+        The sample's shaping rewards ``[batch, n]``: raw, or under ``VecNormalize(norm_reward=True)`` the difference
+        between each component's normalised reward ``r_o + f_i`` and the normalised ``r_o``.
+        """
+        if env is None or not env.norm_reward:
+            return shaping_rewards
+        if self.component_returns is None:
+            raise ValueError(
+                "This buffer has no component statistics to normalise r_o + f_i with: call "
+                "buffer.normalize_components_with(vec_normalize, shaping_names) first (MRF.learn does)."
+            )
+        component_rewards = self.component_returns.normalize(rewards + shaping_rewards)  # [batch, n]
+        return (component_rewards - normalized_rewards).astype(np.float32)

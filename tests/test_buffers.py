@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -216,27 +217,100 @@ def test_bad_shaping_info_raises_an_error_naming_the_fix(info: dict[str, Any], m
     assert np.all(buffer.shaping_rewards[1] == 0)
 
 
-def test_vec_normalize_scales_shaping_rewards_like_rewards():
-    np.random.seed(5)
-    vec_env = VecNormalize(DummyVecEnv([lambda: gym.make("Pendulum-v1")]), norm_obs=False, norm_reward=True)
-    vec_env.ret_rms.var = np.array(1e4)  # a return std of about 100
-    buffer = make_buffer(buffer_size=16)
-    add_steps(buffer, range(12))
-    samples = buffer.sample(128, env=vec_env)
+def normalised_pendulum(**kwargs: Any) -> VecNormalize:
+    return VecNormalize(DummyVecEnv([lambda: gym.make("Pendulum-v1")]), norm_obs=False, norm_reward=True, **kwargs)
 
+
+SHAPING_NAMES = tuple(f"f{k}" for k in range(N_SHAPING))
+
+
+def test_vec_normalize_normalises_each_component_reward_as_a_whole_by_its_own_returns():
+    np.random.seed(5)
+    vec_env = normalised_pendulum(gamma=0.9)
+    vec_env.ret_rms.var = np.array(1e4)  # r_o's return std: about 100
+    buffer = make_buffer(buffer_size=16)
+    buffer.normalize_components_with(vec_env, SHAPING_NAMES)
+    add_steps(buffer, range(12), terminal=frozenset({5}))
+
+    # The statistics are VecNormalize's rule applied to each r_o + f_i: a discounted return reset at episode ends.
+    expected_rms = RunningMeanStd(shape=(N_SHAPING,))
+    running = np.zeros(N_SHAPING)
+    for step in range(12):
+        running = 0.9 * running + transition_reward(step, 1)[0] + transition_shaping(step, 0)
+        expected_rms.update(running[None])
+        running = running * (step != 5)
+    stats = buffer.component_returns.return_rms
+    np.testing.assert_allclose(stats.mean, expected_rms.mean)
+    np.testing.assert_allclose(stats.var, expected_rms.var)
+
+    samples = buffer.sample(128, env=vec_env)
     steps = samples.observations[:, 0].int().numpy()
-    std = np.sqrt(1e4 + vec_env.epsilon)
-    raw_shaping = np.stack([transition_shaping(step, 0) for step in steps])  # [batch, n]
-    raw_rewards = np.array([transition_reward(step, 1)[0] for step in steps])  # [batch]
-    expected_shaping = np.clip(raw_shaping / std, -vec_env.clip_reward, vec_env.clip_reward)
-    expected_rewards = np.clip(raw_rewards / std, -vec_env.clip_reward, vec_env.clip_reward)
-    np.testing.assert_allclose(samples.shaping_rewards.numpy(), expected_shaping, rtol=1e-6)
-    np.testing.assert_allclose(samples.rewards.numpy().reshape(-1), expected_rewards, rtol=1e-6)
-    # Some shaping values exceed the clip bound: they are clipped to the reward's bound.
-    assert samples.shaping_rewards.abs().max().item() == pytest.approx(vec_env.clip_reward)
+    raw_rewards = np.array([transition_reward(step, 1)[0] for step in steps])[:, None]  # [batch, 1]
+    raw_components = raw_rewards + np.stack([transition_shaping(step, 0) for step in steps])  # [batch, n]
+    clip = vec_env.clip_reward
+    expected_components = np.clip(raw_components / np.sqrt(expected_rms.var + vec_env.epsilon), -clip, clip)
+    np.testing.assert_allclose((samples.rewards + samples.shaping_rewards).numpy(), expected_components, rtol=1e-5)
+    # r_o itself stays VecNormalize's.
+    expected_rewards = np.clip(raw_rewards / np.sqrt(1e4 + vec_env.epsilon), -clip, clip)
+    np.testing.assert_allclose(samples.rewards.numpy(), expected_rewards, rtol=1e-6)
     # Unnormalised when no env is given.
     raw = buffer.sample(16)
     steps = raw.observations[:, 0].int().numpy()
     np.testing.assert_array_equal(
         raw.shaping_rewards.numpy(), np.stack([transition_shaping(step, 0) for step in steps])
     )
+
+
+def test_a_term_a_million_times_r_o_keeps_its_size_not_only_its_sign():
+    # Under r_o's statistics alone, f = 1e6 r_o would be clipped to +-10 everywhere.
+    np.random.seed(0)
+    vec_env = normalised_pendulum()
+    buffer = MultiRewardReplayBuffer(16, OBS_SPACE, ACTION_SPACE, device="cpu", n_shaping=1)
+    buffer.normalize_components_with(vec_env, ("huge",))
+    for step in range(16):
+        reward = np.array([-1.0 - step % 4], dtype=np.float32)
+        vec_env.ret_rms.update(reward)  # r_o's own statistics, as VecNormalize keeps them while it steps
+        obs = np.full((1, 3), step, dtype=np.float32)
+        buffer.add(obs, obs, np.zeros((1, 2)), reward, np.array([step % 4 == 3]), [{SHAPING_INFO_KEY: 1e6 * reward}])
+    samples = buffer.sample(256, env=vec_env)
+    component = (samples.rewards + samples.shaping_rewards).numpy().ravel()
+    assert np.abs(component).max() < vec_env.clip_reward
+    assert len(np.unique(np.round(component, 4))) == 4  # the four reward levels stay apart
+
+
+def test_a_component_whose_rewards_are_mostly_clipped_warns_once_naming_it():
+    np.random.seed(0)
+    vec_env = normalised_pendulum(clip_reward=1.0)
+    buffer = make_buffer(buffer_size=16)
+    buffer.normalize_components_with(vec_env, SHAPING_NAMES)
+    add_steps(buffer, range(12))
+    buffer.component_returns.return_rms.var[:] = [1e12, 1e-4, 1e12]  # only f1's rewards are clipped
+    with pytest.warns(UserWarning, match=r"'f1' at \+-1.0") as record:
+        for _ in range(4):
+            buffer.sample(500, env=vec_env)
+    assert len(record) == 1
+
+
+def test_component_statistics_survive_vec_normalize_save_and_load(tmp_path):
+    vec_env = normalised_pendulum()
+    buffer = make_buffer(buffer_size=16)
+    buffer.normalize_components_with(vec_env, SHAPING_NAMES)
+    add_steps(buffer, range(12))
+    vec_env.save(tmp_path / "vec_normalize.pkl")
+
+    loaded = VecNormalize.load(tmp_path / "vec_normalize.pkl", DummyVecEnv([lambda: gym.make("Pendulum-v1")]))
+    fresh_buffer = make_buffer(buffer_size=16)
+    fresh_buffer.normalize_components_with(loaded, SHAPING_NAMES)
+    saved, restored = buffer.component_returns.return_rms, fresh_buffer.component_returns.return_rms
+    assert (restored.mean.tolist(), restored.var.tolist(), restored.count) == (
+        saved.mean.tolist(),
+        saved.var.tolist(),
+        saved.count,
+    )
+
+
+def test_sampling_with_a_reward_normalising_env_needs_the_component_statistics():
+    buffer = make_buffer(buffer_size=16)
+    add_steps(buffer, range(4))
+    with pytest.raises(ValueError, match=r"call buffer.normalize_components_with\(vec_normalize, shaping_names\)"):
+        buffer.sample(4, env=normalised_pendulum())

@@ -468,6 +468,10 @@ class MRF(OffPolicyAlgorithm):
         progress_bar: bool = False,
     ) -> tuple[int, BaseCallback]:
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        if self._vec_normalize_env is not None and self._vec_normalize_env.norm_reward:
+            self.replay_buffer.normalize_components_with(
+                self._vec_normalize_env, self.shaping_names, reset_num_timesteps
+            )
         if self.behaviour_schedule is not None and (
             reset_num_timesteps or self.behaviour_schedule.n_envs != self.n_envs
         ):
