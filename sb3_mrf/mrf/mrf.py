@@ -1,6 +1,7 @@
 import io
 import math
 import pathlib
+import random
 from collections import defaultdict
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
@@ -340,6 +341,8 @@ class MRF(OffPolicyAlgorithm):
         self.fusion_stats: dict[str, np.ndarray] = {}
         # Each component's last evaluated return on r_o, by name (LambdaLoggerCallback), for the shaping report.
         self.component_returns: dict[str, float] = {}
+        # The global generators' states when saved (see `save`): restored by a load, then dropped.
+        self._saved_rng_states: dict[str, Any] | None = None
 
         if _init_setup_model:
             self._setup_model()
@@ -438,6 +441,41 @@ class MRF(OffPolicyAlgorithm):
             self.behaviour_schedule = BehaviourSchedule(
                 self.n_envs, self.n_auxiliary, seed=int(np.random.randint(2**31)), **self.behaviour_kwargs
             )
+        self._restore_saved_rng_states()
+
+    def _restore_saved_rng_states(self) -> None:
+        """After a load's reseeding (``_setup_model``), continue the random streams where ``save`` left them."""
+        states, self._saved_rng_states = self._saved_rng_states, None
+        if states is None or states["seed"] != self.seed:  # a load with a new seed asks for that seed's streams
+            return
+        random.setstate(states["python"])
+        np.random.set_state(states["numpy"])
+        th.random.set_rng_state(states["torch"])
+        if states["cuda"] is not None and th.cuda.is_available():
+            th.cuda.set_rng_state_all(states["cuda"])
+
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: list[str] | None = None,
+        include: list[str] | None = None,
+    ) -> None:
+        """
+        SB3's ``save``, plus the states of the global random generators (python, numpy, torch), which a load would
+        otherwise reseed with ``seed``: so that save, load (same seed) and ``learn(reset_num_timesteps=False)`` on the
+        same env draw what an uninterrupted run draws (docs/mrf.md, "Save, load and continue").
+        """
+        self._saved_rng_states = {
+            "seed": self.seed,
+            "python": random.getstate(),
+            "numpy": np.random.get_state(),
+            "torch": th.random.get_rng_state(),
+            "cuda": th.cuda.get_rng_state_all() if th.cuda.is_available() else None,
+        }
+        try:
+            super().save(path, exclude, include)
+        finally:
+            self._saved_rng_states = None
 
     def _create_aliases(self) -> None:
         self.actor = self.policy.actor
