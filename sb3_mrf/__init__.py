@@ -6,7 +6,7 @@ Importing the package registers its environments with gymnasium (``sb3_mrf.envs`
 from sb3_mrf import envs  # noqa: F401  (registers the environment ids)
 from sb3_mrf.buffers import MultiRewardReplayBuffer, ShapingInfoError
 from sb3_mrf.callbacks import LambdaLoggerCallback
-from sb3_mrf.mrf import MRF, MlpPolicy, MRFPolicy
+from sb3_mrf.mrf import MRF, MlpPolicy, MRFPolicy, NonFiniteTrainingError
 from sb3_mrf.wrappers import (
     InfoRewardTermsWrapper,
     PotentialShapingWrapper,
@@ -24,6 +24,7 @@ __all__ = [
     "MRFPolicy",
     "MlpPolicy",
     "MultiRewardReplayBuffer",
+    "NonFiniteTrainingError",
     "PotentialShapingWrapper",
     "ShapingInfoError",
     "ShapingRewardWrapper",

@@ -14,9 +14,8 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
-from sb3_mrf import MRF, ShapingInfoError, ShapingRewardWrapper
+from sb3_mrf import MRF, NonFiniteTrainingError, ShapingInfoError, ShapingRewardWrapper
 from sb3_mrf.buffers import COMPONENT_RETURNS_ATTR
-from sb3_mrf.mrf.mrf import NonFiniteTrainingError
 from sb3_mrf.wrappers import SHAPING_INFO_KEY
 
 TINY = dict(learning_starts=64, batch_size=32, seed=0, policy_kwargs=dict(net_arch=[16]))

@@ -5,7 +5,7 @@ sample shape (``[batch]`` for Box actions, ``[batch, n_actions]`` for Discrete o
 are the paper's; "spec" is ``MRF_SPEC.md``, the project's agreed reading of every equation.
 
 The fusion runs in float64 (``FUSION_DTYPE``): with a shaping term 1e6 times ``r_o``, float32's 7 digits
-would lose ``Q_o`` in ``Q_o - sum_j z_j Q_j`` (docs/mrf.md, "No silent failure").
+would lose ``Q_o`` in ``Q_o - sum_j z_j Q_j`` (docs/mrf.md, "Deviations from the paper, and why").
 """
 
 import math
