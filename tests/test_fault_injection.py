@@ -99,24 +99,40 @@ def test_all_zero_critics_at_the_start_are_dropped_from_the_distillation_and_cou
     assert_every_weight_finite(model)
 
 
+class StronglyAdverseRandomWalk(gym.Wrapper):
+    """Random Walk's ``approach`` and 30 times its ``away``, which then pays more for wandering than the goal."""
+
+    shaping_names = ("approach", "away")
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        approach, _, away = info[SHAPING_INFO_KEY]
+        info[SHAPING_INFO_KEY] = [approach, 30 * away]
+        return obs, reward, terminated, truncated, info
+
+
 @pytest.mark.slow
-def test_an_adverse_shaping_term_gets_the_least_trust_and_pi_o_still_reaches_the_goal():
-    # Random Walk's "away" rewards every step away from the goal (docs/mrf.md, the paper's interference term).
+def test_a_strongly_adverse_term_is_ruled_out_and_pi_o_still_reaches_the_goal():
+    # Under the paper's transfer alone pi_o wanders here (return -1.0 at 500 and 1500 steps): it does not
+    # follow its best auxiliary policy (docs/mrf.md, "Transfer"). The guide and the schedule make it do so.
     model = MRF(
         "MlpPolicy",
-        gym.make("RandomWalk-v0"),
+        StronglyAdverseRandomWalk(gym.make("RandomWalk-v0")),
         reg_coef=1.0,
+        transfer="guided",
+        behaviour="scheduled",
         learning_rate=1e-3,
         learning_starts=50,
         batch_size=64,
         policy_kwargs=dict(net_arch=[64, 64]),
         seed=0,
-    ).learn(500)
-    states = np.eye(7, dtype=np.float32)[1:6]  # every non-terminal state, one-hot
-    mean_lambda = dict(zip(model.auxiliary_names, model.lambda_weights(states).mean(axis=0), strict=True))
-    assert mean_lambda["away"] < mean_lambda["approach"], mean_lambda
+    ).learn(1500)
+    report = {row.name: row for row in model.shaping_report(Monitor(gym.make("RandomWalk-v0")), n_eval_episodes=3).rows}
+    assert report["away"].verdict == "adverse"
+    assert report["approach"].verdict == "helpful"
+    assert report["away"].mean_lambda < report["approach"].mean_lambda
     returns, _ = evaluate_policy(model, Monitor(gym.make("RandomWalk-v0")), n_eval_episodes=3, deterministic=True)
-    assert returns > 90
+    assert returns > 90  # the goal, 3 steps right of the start
 
 
 class NaNShapingAtStep(gym.Wrapper):
@@ -149,10 +165,14 @@ def first_layer_member(model: MRF, component: int) -> tuple[th.nn.Parameter, int
     return model.critic.q_net[0].weight, component * model.policy.n_critics
 
 
-def test_nan_in_one_critics_weights_raises_naming_the_component_before_any_weight_is_spoiled():
-    model = make_model(pendulum({**UPRIGHT, **SLOW}))
+@pytest.mark.parametrize(
+    ("make_env", "component"),
+    [(lambda: pendulum({**UPRIGHT, **SLOW}), "slow"), (lambda: gym.make("RandomWalk-v0"), "leave_left")],
+)
+def test_nan_in_one_critics_weights_raises_naming_the_component_before_any_weight_is_spoiled(make_env, component):
+    model = make_model(make_env())
     model.learn(100)
-    weight, member = first_layer_member(model, component=model.component_names.index("slow"))
+    weight, member = first_layer_member(model, component=model.component_names.index(component))
     with th.no_grad():
         weight[member, 0, 0] = float("nan")
     before = {name: parameter.detach().clone() for name, parameter in model.policy.named_parameters()}
@@ -160,7 +180,7 @@ def test_nan_in_one_critics_weights_raises_naming_the_component_before_any_weigh
     with pytest.raises(NonFiniteTrainingError) as error:
         model.learn(10, reset_num_timesteps=False)
     message = str(error.value)
-    assert f"at gradient step {n_updates}: the critic value Q_c(s, a) of component 'slow'" in message
+    assert f"at gradient step {n_updates}: the critic value Q_c(s, a) of component '{component}'" in message
     assert "Likely fix: scale the shaping term down, or normalise the rewards with VecNormalize" in message
     # No optimizer stepped: every other weight is as it was, and finite.
     for name, parameter in model.policy.named_parameters():

@@ -1036,8 +1036,9 @@ class MRF(OffPolicyAlgorithm):
                 "target critic value": self._soft_state_values(next_features, self.critic_target, ent_coef)[0],
                 "policy output": policy_outputs,
             }
-            if self.fusion == "advantage":
-                quantities["advantage scale"] = self.policy.advantage_scale  # [C]
+            scale = self.policy.advantage_scale  # [C], all NaN until first measured
+            if self.fusion == "advantage" and not th.isnan(scale).all():
+                quantities["advantage scale"] = scale
             if self.n_auxiliary > 0 and self.policy.discrete:
                 q_values = self.critic.min_q(features)  # [C, B, n]
                 quantities["lambda"] = self._fuse(features, None, q_values, None).confidences  # [m, B, n]
