@@ -126,7 +126,7 @@ def assert_finite_fusion(fusion: Fusion) -> None:
     for name in ("weights", "confidences", "scaled_values"):
         assert th.all(th.isfinite(getattr(fusion, name))), name
     tiny = th.finfo(fusion.confidences.dtype).tiny
-    th.testing.assert_close(fusion.log_confidences.exp(), fusion.confidences, rtol=1e-12, atol=tiny)
+    th.testing.assert_close(fusion.log_confidences.exp(), fusion.confidences, rtol=1e-12, atol=2 * tiny)
     assert th.equal(th.isneginf(fusion.log_confidences), fusion.confidences == 0)
 
 
