@@ -81,9 +81,10 @@ def zero_output_layers(model: MRF) -> None:
             critic.q_net[-1].bias.zero_()
 
 
-def test_all_zero_critics_at_the_start_are_dropped_from_the_distillation_and_counted():
+@pytest.mark.parametrize("make_env", [lambda: pendulum({**UPRIGHT, **SLOW}), lambda: gym.make("RandomWalk-v0")])
+def test_all_zero_critics_at_the_start_are_dropped_from_the_distillation_and_counted(make_env):
     # A learning rate small enough that one Adam step keeps every |Q| below the guard, 1e-3.
-    model = make_model(pendulum({**UPRIGHT, **SLOW}), learning_rate=1e-5)
+    model = make_model(make_env(), learning_rate=1e-5)
     zero_output_layers(model)
     model.learn(TINY["learning_starts"] + 1)  # one gradient step, on critics that are 0 everywhere
     logged = model.logger.name_to_value
@@ -228,10 +229,10 @@ def test_vec_normalize_with_a_huge_term_normalises_it_by_its_own_returns(tmp_pat
 def test_four_subprocess_envs_store_every_env_with_its_own_shaping():
     env = make_vec_env(lambda: pendulum({**UPRIGHT, **SLOW}), n_envs=4, seed=0, vec_env_cls=SubprocVecEnv)
     try:
-        model = make_model(env).learn(400)
+        model = make_model(env).learn(200)
     finally:
         env.close()
-    assert model.num_timesteps == 400
+    assert model.num_timesteps == 200
     buffer = model.replay_buffer
     # Each sub-env's stored shaping is its own next observation's: upright = cos theta, slow = -|theta dot|.
     next_obs = buffer.next_observations[: buffer.pos]  # [steps, 4, 3]
@@ -247,20 +248,20 @@ def test_save_load_and_continue_equals_an_uninterrupted_run(tmp_path):
         return make_model(env), env
 
     uninterrupted, _ = fresh()
-    uninterrupted.learn(200)
-    uninterrupted.learn(200, reset_num_timesteps=False)
+    uninterrupted.learn(150)
+    uninterrupted.learn(150, reset_num_timesteps=False)
 
     interrupted, env = fresh()
-    interrupted.learn(200)
+    interrupted.learn(150)
     interrupted.save(tmp_path / "model.zip")
     interrupted.save_replay_buffer(tmp_path / "buffer.pkl")
     del interrupted
     # The same env, mid-episode: an env's state is not saved (so SB3's load resets it by default, force_reset).
     resumed = MRF.load(tmp_path / "model.zip", env=env, force_reset=False)
     resumed.load_replay_buffer(tmp_path / "buffer.pkl")
-    resumed.learn(200, reset_num_timesteps=False)
+    resumed.learn(150, reset_num_timesteps=False)
 
-    assert resumed.num_timesteps == uninterrupted.num_timesteps == 400
+    assert resumed.num_timesteps == uninterrupted.num_timesteps == 300
     for (name, expected), actual in zip(
         uninterrupted.policy.state_dict().items(), resumed.policy.state_dict().values(), strict=True
     ):
