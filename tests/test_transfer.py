@@ -161,7 +161,7 @@ def test_paper_transfer_computes_no_guide():
 
 @settings(max_examples=100, deadline=None)
 @given(
-    ratings=arrays(np.float64, (3, 3), elements=st.floats(-100, 100), unique=True),
+    ratings=arrays(np.float64, (4, 3), elements=st.floats(-100, 100), unique=True),
     progress=st.floats(0.0, 1.0),
 )
 def test_choice_probabilities_keep_pi_os_share_and_give_the_greedy_part_to_the_best_rated_auxiliary(ratings, progress):
@@ -172,8 +172,19 @@ def test_choice_probabilities_keep_pi_os_share_and_give_the_greedy_part_to_the_b
     share = schedule.auxiliary_share(progress)
     uniform = share * 0.5 / 3
     expected = np.tile([uniform, uniform, uniform, 1.0 - share], (3, 1))
-    expected[np.arange(3), ratings.argmax(axis=0)] += share * 0.5
+    expected[np.arange(3), ratings[:-1].argmax(axis=0)] += share * 0.5
     np.testing.assert_allclose(probabilities, expected)
+
+
+def test_where_q_o_prefers_an_auxiliary_its_share_stays_at_least_the_preferred_share():
+    schedule = BehaviourSchedule(3, 2, initial_share=0.5, final_share=0.1, greedy_fraction=1.0, preferred_share=0.4)
+    # Start states: auxiliary 1 better than pi_o by 50%, by 0.5% (below the 1% margin), and worse.
+    ratings = np.array([[0.0, 0.0, 0.0], [3.0, 2.01, 1.0], [2.0, 2.0, 2.0]])  # [C, E], pi_o last
+    probabilities = schedule.choice_probabilities(ratings, progress_remaining=0.0)  # annealed share: 0.1
+    np.testing.assert_allclose(probabilities[:, 1], [0.4, 0.1, 0.1])
+    np.testing.assert_allclose(probabilities[:, -1], [0.6, 0.9, 0.9])
+    # Early on, the annealed share is the larger and stays.
+    np.testing.assert_allclose(schedule.choice_probabilities(ratings, progress_remaining=1.0)[:, -1], 0.5)
 
 
 def test_auxiliary_share_anneals_linearly_then_stays_at_its_final_value():
@@ -184,7 +195,7 @@ def test_auxiliary_share_anneals_linearly_then_stays_at_its_final_value():
 
 def test_choose_draws_each_component_with_its_probability():
     schedule = BehaviourSchedule(20_000, 2, initial_share=0.5, greedy_fraction=0.5, seed=0)
-    ratings = np.tile([[0.0], [1.0]], (1, 20_000))  # auxiliary 1 rated best everywhere
+    ratings = np.tile([[0.0], [1.0], [1.0]], (1, 20_000))  # auxiliary 1 rated best everywhere, pi_o last
     schedule.choose(np.arange(20_000), ratings, progress_remaining=1.0)
     frequencies = np.bincount(schedule.acting, minlength=3) / 20_000
     np.testing.assert_allclose(frequencies, [0.125, 0.375, 0.5], atol=0.015)
@@ -193,7 +204,7 @@ def test_choose_draws_each_component_with_its_probability():
 def test_a_segment_lasts_its_length_or_until_the_episode_ends():
     schedule = BehaviourSchedule(2, 1, segment_length=3, seed=0)
     assert schedule.segment_starts().tolist() == [0, 1]
-    schedule.choose(np.array([0, 1]), np.zeros((1, 2)), 1.0)
+    schedule.choose(np.array([0, 1]), np.zeros((2, 2)), 1.0)
     schedule.record_step(np.array([False, True]))  # sub-env 1's episode ends
     assert schedule.segment_starts().tolist() == [1]
     schedule.record_step(np.array([False, False]))

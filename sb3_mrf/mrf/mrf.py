@@ -184,7 +184,8 @@ class MRF(OffPolicyAlgorithm):
         ``"scheduled"``, segments acted by an auxiliary policy chosen by ``Q_o``'s rating (beyond the paper).
         ``predict`` always acts with ``pi_o``
     :param behaviour_kwargs: keyword arguments of ``sb3_mrf.mrf.transfer.BehaviourSchedule`` (``segment_length``,
-        ``initial_share``, ``final_share``, ``anneal_fraction``, ``greedy_fraction``)
+        ``initial_share``, ``final_share``, ``anneal_fraction``, ``greedy_fraction``, ``preferred_share``; its
+        ``preference_margin`` defaults to ``guide_margin``)
     :param target_bootstrap: the target critic's bootstrap in Eq. 6: ``"own"``, SAC's ``pi_o``'s soft value, or
         ``"best"``, the best of that and ``Q_o`` at each auxiliary policy's mode, so that ``Q_o`` learns the value of
         what an auxiliary policy reaches (beyond the paper, see ``docs/mrf.md``, "Transfer")
@@ -419,7 +420,10 @@ class MRF(OffPolicyAlgorithm):
         if self.behaviour == "scheduled" and self.n_auxiliary > 0 and self.behaviour_schedule is None:
             # Seeded from the global generator, which `set_random_seed` has seeded with `seed`.
             self.behaviour_schedule = BehaviourSchedule(
-                self.n_envs, self.n_auxiliary, seed=int(np.random.randint(2**31)), **self.behaviour_kwargs
+                self.n_envs,
+                self.n_auxiliary,
+                seed=int(np.random.randint(2**31)),
+                **{"preference_margin": self.guide_margin, **self.behaviour_kwargs},
             )
 
     def _create_aliases(self) -> None:
@@ -468,7 +472,7 @@ class MRF(OffPolicyAlgorithm):
         starting = schedule.segment_starts()
         if len(starting) > 0:
             obs_tensor, _ = self.policy.obs_to_tensor(self._last_obs)
-            ratings = self.rate_component_actions(self.policy.features(obs_tensor))[:-1]  # [m, n_envs]
+            ratings = self.rate_component_actions(self.policy.features(obs_tensor))  # [C, n_envs]
             schedule.choose(starting, ratings[:, starting].cpu().numpy(), self._current_progress_remaining)
         with self.policy.acting_as(th.as_tensor(schedule.acting, device=self.device)):
             return super()._sample_action(learning_starts, action_noise, n_envs)

@@ -81,6 +81,12 @@ class BehaviourSchedule:
     while ``Q_o`` has not yet seen the task's reward. ``pi_o`` is left out of the rating: while ``Q_o`` cannot
     tell the policies apart its argmax is noise, and giving that noise to ``pi_o`` starves the auxiliaries.
 
+    Where ``Q_o`` does prefer the best-rated auxiliary's action to ``pi_o``'s, by more than ``preference_margin``
+    relative to ``|Q_o(s, a_o)|``, the auxiliaries' share is at least ``preferred_share`` whatever the annealing:
+    acting by the policy ``Q_o`` rates best is policy improvement on ``r_o``, and the share falls back to the
+    annealed one as ``pi_o`` catches up. A skill an auxiliary learns late in the annealing then still reaches the
+    buffer while ``pi_o`` lacks it.
+
     :param n_envs: sub-envs
     :param n_auxiliary: ``m``
     :param segment_length: steps per segment
@@ -88,6 +94,10 @@ class BehaviourSchedule:
     :param final_share: their share after annealing
     :param anneal_fraction: the fraction of training over which the share anneals
     :param greedy_fraction: the part of the auxiliaries' share given to the best-rated component
+    :param preferred_share: the auxiliaries' least share at start states where ``Q_o`` prefers an auxiliary
+        (0: the annealed share everywhere)
+    :param preference_margin: the relative preference above which an auxiliary is preferred (MRF passes its
+        ``guide_margin``)
     :param seed: seed of the schedule's own random generator
     """
 
@@ -100,11 +110,14 @@ class BehaviourSchedule:
         final_share: float = 0.1,
         anneal_fraction: float = 0.5,
         greedy_fraction: float = 0.5,
+        preferred_share: float = 0.0,
+        preference_margin: float = 0.01,
         seed: int | None = None,
     ):
         if segment_length < 1:
             raise ValueError(f"segment_length must be at least 1 step, got {segment_length}")
-        for name, value in (("initial_share", initial_share), ("final_share", final_share)):
+        shares = (("initial_share", initial_share), ("final_share", final_share), ("preferred_share", preferred_share))
+        for name, value in shares:
             if not 0.0 <= value < 1.0:
                 raise ValueError(f"{name} must lie in [0, 1), so that pi_o keeps a share of the acting; got {value}")
         if final_share > initial_share:
@@ -113,10 +126,13 @@ class BehaviourSchedule:
             raise ValueError(f"anneal_fraction must lie in (0, 1], got {anneal_fraction}")
         if not 0.0 <= greedy_fraction <= 1.0:
             raise ValueError(f"greedy_fraction must lie in [0, 1], got {greedy_fraction}")
+        if preference_margin < 0.0:
+            raise ValueError(f"preference_margin must be at least 0, got {preference_margin}")
         self.n_auxiliary = n_auxiliary
         self.segment_length = segment_length
         self.initial_share, self.final_share = initial_share, final_share
         self.anneal_fraction, self.greedy_fraction = anneal_fraction, greedy_fraction
+        self.preferred_share, self.preference_margin = preferred_share, preference_margin
         self.rng = np.random.default_rng(seed)
         self.start_segments(n_envs)
         self.acting_steps = np.zeros(n_auxiliary + 1, dtype=np.int64)  # per component, since training started
@@ -139,15 +155,19 @@ class BehaviourSchedule:
         """
         Each component's probability of acting the next segment.
 
-        :param ratings: the target critic's rating of every auxiliary's action at each start state ``[m, E]``
+        :param ratings: the target critic's rating of every component's action at each start state, ``pi_o`` last
+            ``[C, E]``
         :return: ``[E, C]``, ``pi_o`` last, rows summing to 1
         """
-        n_starts = ratings.shape[1]
-        share = self.auxiliary_share(progress_remaining)
-        probabilities = np.zeros((n_starts, self.n_auxiliary + 1))
+        own = ratings[-1]  # [E]
+        best_auxiliary = ratings[:-1].argmax(axis=0)  # [E]
+        preference = (ratings[:-1].max(axis=0) - own) / np.maximum(np.abs(own), 1e-6)  # [E]
+        annealed = self.auxiliary_share(progress_remaining)
+        share = np.where(preference > self.preference_margin, max(annealed, self.preferred_share), annealed)  # [E]
+        probabilities = np.zeros((len(own), self.n_auxiliary + 1))
         probabilities[:, -1] = 1.0 - share
-        probabilities[:, :-1] += share * (1.0 - self.greedy_fraction) / self.n_auxiliary
-        probabilities[np.arange(n_starts), ratings.argmax(axis=0)] += share * self.greedy_fraction
+        probabilities[:, :-1] += (share * (1.0 - self.greedy_fraction) / self.n_auxiliary)[:, None]
+        probabilities[np.arange(len(own)), best_auxiliary] += share * self.greedy_fraction
         return probabilities
 
     def segment_starts(self) -> np.ndarray:
