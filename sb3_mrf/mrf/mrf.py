@@ -646,6 +646,46 @@ class MRF(OffPolicyAlgorithm):
         scale = th.nan_to_num(self.policy.advantage_scale, nan=1.0)
         return fuse(q_values, free_weights, baseline, scale if baseline is not None else None)
 
+    def _fusion_at_mode(
+        self,
+        features: th.Tensor,
+        outputs: PolicyOutputs,
+        q_values: th.Tensor | None = None,
+        scale_update_values: th.Tensor | None = None,
+    ) -> tuple[Fusion, th.Tensor, th.Tensor | None]:
+        """
+        Eq. 1-4 at ``pi_o``'s mode ``a_bar``, and lambda there, the confidences of Eq. 8's KL term: the one
+        computation of lambda that the losses and ``lambda_weights`` share.
+
+        Box: at ``a_bar = tanh(mu_o)``, detached. Discrete: at every action, and lambda at the mode is lambda
+        weighted by ``pi_o(a|s)``, detached like ``a_bar``. With ``fusion="advantage"`` the baseline ``b_c(s)``
+        estimates ``E_{a ~ pi_o} Q_c(s, a)`` (Box: ``_gaussian_baseline``; Discrete: exact).
+
+        :param q_values: ``min_k Q_c`` at the fused actions, when already computed: Box ``[C, B]`` at ``a_bar``,
+            Discrete ``[C, B, n_actions]``
+        :param scale_update_values: training only: values whose advantages move the running advantage scale
+            before the fusion (Box: at ``pi_o``'s sample ``[C, B]``; Discrete: ``q_values``)
+        :return: the fusion (Box ``[m, B]``; Discrete ``[m, B, n_actions]``), lambda at the mode ``[m, B]`` and
+            the baseline (None under ``fusion="q"``)
+        """
+        if isinstance(outputs, CategoricalOutputs):
+            mode, mode_weights = None, outputs.log_probs[-1].detach().exp()  # pi_o(a|s) [B, n]
+            q_values = self.critic.min_q(features) if q_values is None else q_values  # [C, B, n]
+        else:
+            mode, mode_weights = th.tanh(outputs.mean[-1]).detach(), None  # a_bar [B, A]
+            q_values = self.critic.min_q(features, mode) if q_values is None else q_values  # [C, B]
+        baseline = None
+        if self.fusion == "advantage" and mode_weights is not None:
+            baseline = (mode_weights * q_values).sum(dim=-1, keepdim=True)  # [C, B, 1]
+        elif self.fusion == "advantage":
+            baseline = self._gaussian_baseline(features, outputs.mean[-1], outputs.log_std[-1])  # [C, B]
+        if baseline is not None and scale_update_values is not None:
+            self._update_advantage_scale(scale_update_values - baseline)
+        fusion = self._fuse(features, mode, q_values, baseline)
+        if mode_weights is None:
+            return fusion, fusion.confidences, baseline
+        return fusion, (mode_weights * fusion.confidences).sum(dim=-1), baseline
+
     def _values_and_action_gradients(self, features: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """``min_k Q_c(s, a)`` ``[C, B]`` and its action gradient per component ``[C, B, A]``, both detached."""
         per_component = actions.detach().expand(self.policy.n_components, *actions.shape).clone().requires_grad_(True)
@@ -701,11 +741,7 @@ class MRF(OffPolicyAlgorithm):
 
         mode_q, mode_grads = self._values_and_action_gradients(features, mode)  # [C, B], [C, B, A]
         sample_q = self.critic.min_q(features, outputs.target_action)  # [C, B], differentiable in the action
-        baseline = None
-        if self.fusion == "advantage":
-            baseline = self._gaussian_baseline(features, target_mean.detach(), target_log_std.detach())  # [C, B]
-            self._update_advantage_scale(sample_q - baseline)
-        fusion_at_mode = self._fuse(features, mode, mode_q, baseline)  # [m, B]
+        fusion_at_mode, _, baseline = self._fusion_at_mode(features, outputs, mode_q, scale_update_values=sample_q)
         fusion_at_sample = self._fuse(features, outputs.target_action, sample_q, baseline)  # [m, B]
 
         kl_to_aux = diagonal_gaussian_kl(target_mean, target_log_std, aux_mean, aux_log_std)  # [m, B]
@@ -743,14 +779,11 @@ class MRF(OffPolicyAlgorithm):
         target_probs = target_log_probs.exp()  # [B, n]
         mode_weights = target_probs.detach()  # [B, n]
         q_values = self.critic.min_q(features)  # [C, B, n]
-        baseline = None
-        if self.fusion == "advantage":
-            baseline = (mode_weights * q_values).sum(dim=-1, keepdim=True)  # exact E_{a ~ pi_o} Q_c(s, a) [C, B, 1]
-            self._update_advantage_scale(q_values - baseline)
-        fusion = self._fuse(features, None, q_values, baseline)  # [m, B, n]
+        fusion, mode_confidences, _ = self._fusion_at_mode(
+            features, CategoricalOutputs(log_probs), q_values, scale_update_values=q_values
+        )  # [m, B, n], [m, B]
 
         kl_to_aux = (target_probs * (target_log_probs - aux_log_probs)).sum(dim=-1)  # [m, B]
-        mode_confidences = (mode_weights * fusion.confidences).sum(dim=-1)  # [m, B]
         bound = distillation_bound(
             mode_confidences,
             kl_to_aux,
@@ -936,17 +969,12 @@ class MRF(OffPolicyAlgorithm):
             if self.n_auxiliary == 0:
                 return np.zeros((features.shape[0], 0), dtype=np.float32)
             if self.policy.discrete:
-                mode_weights = self.actor(features)[-1].exp()  # [B, n]
-                q_values = self.critic.min_q(features)  # [C, B, n]
-                baseline = (mode_weights * q_values).sum(-1, keepdim=True) if self.fusion == "advantage" else None
-                confidences = (mode_weights * self._fuse(features, None, q_values, baseline).confidences).sum(-1)
+                outputs: PolicyOutputs = CategoricalOutputs(self.actor(features))
             else:
                 mean, log_std = self.actor(features)  # [C, B, A]
-                mode = th.tanh(mean[-1])  # [B, A]
-                baseline = (
-                    self._gaussian_baseline(features, mean[-1], log_std[-1]) if self.fusion == "advantage" else None
-                )
-                confidences = self._fuse(features, mode, self.critic.min_q(features, mode), baseline).confidences
+                # Lambda at the mode reads no sample of pi_o: its mode stands in for one.
+                outputs = GaussianOutputs(mean, log_std, th.tanh(mean[-1]), mean[-1])
+            confidences = self._fusion_at_mode(features, outputs)[1]  # [m, B]
         return confidences.T.cpu().numpy()
 
     def shaping_report(self, eval_env: GymEnv | None = None, n_eval_episodes: int = 5) -> ShapingReport:
