@@ -253,7 +253,7 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
       summing it into the reward, or, for ``sac_pbrs``, adding the env's potential-based term.
     - ``mrf``: ``mrf.yml`` with ``reg_coef 0`` (the paper's basic MRF), raw-Q fusion.
     - ``mrf_reg``: ``mrf.yml``'s ``reg_coef`` (MRF's default 1.0 where the entry sets none), raw-Q fusion.
-    - ``mrf_reg_adv``: as ``mrf_reg`` with ``fusion: advantage`` (MRF_SPEC, "A known weakness").
+    - ``mrf_reg_adv``: as ``mrf_reg`` with ``fusion: advantage`` (docs/mrf.md, "A known weakness").
     - ``mrf_reg_kl1``: as ``mrf_reg`` with ``kl_coef: 1``, the paper's Eq. 8, where the entry sets another.
       These four keep ``transfer: paper`` and ``behaviour: target``, whatever MRF's defaults are.
     - ``mrf_paper``, ``mrf_guided``, ``mrf_scheduled``, ``mrf_transfer``: ``mrf.yml``'s entry with ``kl_coef: 1``

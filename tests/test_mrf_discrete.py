@@ -50,7 +50,7 @@ def test_learn_on_the_papers_discrete_envs(env_id: str, fusion: str, reg_norm: s
     for key in ("critic_loss", "actor_loss", "distillation_loss", "similarity_loss", "ent_coef_loss"):
         assert np.isfinite(logged[f"train/{key}"]), key
     assert not th.equal(parameter_vector(model), before)
-    # Discrete target entropy: a fraction of log |A| (spec), positive.
+    # Discrete target entropy: a fraction of log |A| (docs/mrf.md, Eq. 9), positive.
     assert 0 < model.target_entropy < np.log(model.action_space.n)
 
 

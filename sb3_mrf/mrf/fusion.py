@@ -2,7 +2,7 @@
 
 Shapes: the component axis leads. ``m`` is the number of auxiliary components, ``S`` any trailing
 sample shape (``[batch]`` for Box actions, ``[batch, n_actions]`` for Discrete ones). Equation numbers
-are the paper's; "spec" is ``MRF_SPEC.md``, the project's agreed reading of every equation.
+are the paper's; the reading of every equation is docs/mrf.md's "The equations, as implemented".
 """
 
 from typing import NamedTuple
@@ -10,7 +10,7 @@ from typing import NamedTuple
 import torch as th
 
 # |Q_p| is kept at least this far from zero (sign-preserving), so that w stays finite
-# when every auxiliary value is near 0 (spec, "The weights w").
+# when every auxiliary value is near 0 (docs/mrf.md, "Deviations from the paper").
 PIVOT_GUARD = 1e-3
 # The penalties of Eq. 5's regulariser on a masked weight: the paper's w^2, or |w| (beyond the paper).
 REG_NORMS = ("squared", "absolute")
@@ -39,7 +39,7 @@ def solve_fusion_weights(
     Eq. 1, 3 and 4: the weights ``w`` of the affine set ``{w | <Qh, w> = Q_o} = {F z + w_hat}``.
 
     The LU of the ``m x 1`` matrix ``Qh`` with partial pivoting picks the pivot ``p = argmax_i |Q_i|``.
-    Written out (spec): ``w_j = z_j`` for ``j != p`` (in order) and
+    Written out (docs/mrf.md, "The equations, as implemented"): ``w_j = z_j`` for ``j != p`` (in order) and
     ``w_p = (Q_o - sum_{j != p} z_j Q_j) / Q_p``, so ``sum_i w_i Q_i = Q_o`` for every ``z``
     (exactly while ``|Q_p| >= guard``). With ``m = 1``, ``w_1 = Q_o / Q_1``.
 
@@ -90,7 +90,7 @@ def confidences_and_scaled_values(weights: th.Tensor, aux_values: th.Tensor) -> 
 
 def advantages(values: th.Tensor, baseline: th.Tensor, scale: th.Tensor) -> th.Tensor:
     """
-    The offset- and scale-free inputs of the advantage fusion (spec, "A known weakness").
+    The offset- and scale-free inputs of the advantage fusion (docs/mrf.md, "A known weakness").
 
     ``A_c(s, a) = (Q_c(s, a) - b_c(s)) / scale_c``. Subtracting a function of ``s`` leaves the target of
     Eq. 2 (``exp(Q_o / alpha) / Z``) unchanged, so Eq. 1-8 hold with advantages in place of values.
@@ -115,7 +115,7 @@ def fuse(
     Raw-Q fusion (the paper's) when ``baseline`` is None. Advantage fusion otherwise: lambda and ``w``
     are computed on ``advantages(values, baseline, scale)`` and ``q`` is put back in the target's
     units (``q_i * scale_o``), so that ``sum_i lambda_i q_i = A_o = Q_o - b_o``, the SAC target up to a
-    function of ``s`` (spec).
+    function of ``s`` (docs/mrf.md, "A known weakness").
 
     :param values: ``[Q_1 .. Q_m, Q_o]`` ``[m + 1, *S]``
     :param free_weights: ``z`` ``[m - 1, *S]``
@@ -139,7 +139,7 @@ def diagonal_gaussian_kl(mean_p: th.Tensor, log_std_p: th.Tensor, mean_q: th.Ten
     The KL term of Eq. 8, ``KL(p || q)`` between diagonal Gaussians, summed over the action dimensions.
 
     For tanh-squashed policies it is taken before the tanh: the same bijection on both sides leaves KL
-    unchanged (spec), so it is exact.
+    unchanged (docs/mrf.md, Eq. 8 in "The equations, as implemented"), so it is exact.
 
     :return: ``[*batch]``, broadcast over the leading axes of the inputs
     """

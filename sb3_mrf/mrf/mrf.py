@@ -132,7 +132,7 @@ class MRF(OffPolicyAlgorithm):
     from them with learned confidences lambda.
 
     Paper: "Multi-Reward Fusion: Learn from Other Policies by Distilling" (withdrawn ICLR 2023 submission).
-    Every equation is read as in the project's ``MRF_SPEC.md``; ``docs/mrf.md`` lists the deviations.
+    Every equation is read as in ``docs/mrf.md``, "The equations, as implemented", which lists the deviations.
 
     The environment must emit its ``n`` shaping rewards ``f_i`` in ``info["shaping_rewards"]`` and name them
     in ``shaping_names`` (see ``sb3_mrf.ShapingRewardWrapper``). Auxiliary component ``i`` learns SAC on
@@ -172,7 +172,7 @@ class MRF(OffPolicyAlgorithm):
         ``pi_o`` follows ``Q_o`` alone. Above 1, ``pi_o`` distils the auxiliary policies that lambda trusts
         (an option beyond the paper, see the docs)
     :param fusion: ``"q"``, the paper's fusion of raw critic values, or ``"advantage"``, the offset- and
-        scale-free fusion of advantages (``MRF_SPEC.md``, "A known weakness")
+        scale-free fusion of advantages (``docs/mrf.md``, "A known weakness")
     :param transfer: how ``pi_o`` learns from the auxiliary policies: ``"paper"``, Eq. 8 alone, or ``"guided"``,
         Eq. 8 plus critic-guided distillation, a pull ``beta(s) KL(pi_o || pi_g)`` towards the auxiliary policy
         ``g`` whose action the target critic ``Q_o`` rates highest, only where it rates it above ``pi_o``'s own
@@ -613,7 +613,8 @@ class MRF(OffPolicyAlgorithm):
 
     def _gaussian_baseline(self, features: th.Tensor, target_mean: th.Tensor, target_log_std: th.Tensor) -> th.Tensor:
         """
-        Box ``b_c(s)``: a few-point estimate of ``E_{a ~ pi_o} Q_c(s, a)`` (spec), ``[C, B]``, detached.
+        Box ``b_c(s)``: a few-point estimate of ``E_{a ~ pi_o} Q_c(s, a)``, ``[C, B]``, detached (docs/mrf.md,
+        "A known weakness").
 
         The points are the unscented transform's ``2 dim(A)`` sigma points ``mu +- sqrt(dim(A)) std e_d``
         before the tanh: deterministic (so ``lambda_weights`` is repeatable) and exact for a ``Q`` quadratic
@@ -698,10 +699,10 @@ class MRF(OffPolicyAlgorithm):
         """
         The ``alpha`` dividing each ``q_i`` in Eq. 8: the target's own temperature ``alpha_o`` for every ``i``.
 
-        A deviation from the spec's ``alpha_i``: Eq. 2 bounds ``KL(pi_o || exp(Q_o / alpha) / Z)`` with one
-        ``alpha``, and only with ``alpha_o`` there does ``pi_o``'s entropy answer to ``alpha_o``. With ``alpha_i``,
-        Eq. 9's rule for ``alpha_o`` has no feedback: it grew without bound (0.2 to 1e3 within 8k steps on
-        Pendulum-v1), and the target critic's bootstrap with it.
+        A deviation from the paper's ``alpha_i`` (docs/mrf.md, "Deviations"): Eq. 2 bounds
+        ``KL(pi_o || exp(Q_o / alpha) / Z)`` with one ``alpha``, and only with ``alpha_o`` there does ``pi_o``'s
+        entropy answer to ``alpha_o``. With ``alpha_i``, Eq. 9's rule for ``alpha_o`` has no feedback: it grew
+        without bound (0.2 to 1e3 within 8k steps on Pendulum-v1), and the target critic's bootstrap with it.
 
         :return: ``[m]``
         """
@@ -767,7 +768,7 @@ class MRF(OffPolicyAlgorithm):
         self, features: th.Tensor, log_probs: th.Tensor, ent_coef: th.Tensor
     ) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
         """
-        Eq. 8 and Eq. 5 for Discrete actions (spec): every expectation over actions is exact.
+        Eq. 8 and Eq. 5 for Discrete actions (docs/mrf.md, "The equations, as implemented"): every expectation is exact.
 
         Lambda "at ``a_bar``" is lambda weighted by ``pi_o(a|s)`` (detached, like ``a_bar``); ``dQ/da`` in Eq. 5 is
         the centred action-value vector ``Q(s, .) - mean_a Q(s, .)``, and ``w^2`` is weighted like lambda.
@@ -825,9 +826,9 @@ class MRF(OffPolicyAlgorithm):
         The target critic's rating of every component's policy at each state, ``Q_o(s, a_c)`` at ``pi_c``'s mode:
         the guide's and the schedule's measure of worth on ``r_o``.
 
-        Discrete too is rated at the mode, not at ``E_{a ~ pi_c} Q_o(s, a)`` as the spec reads the discrete case:
-        the expectation counts ``pi_o``'s own exploration against it, so that an auxiliary policy with the same
-        best action but less spread was "preferred" on every state (Random Walk, with ``pi_o`` at 99.8).
+        Discrete too is rated at the mode, not at ``E_{a ~ pi_c} Q_o(s, a)``, the first design (docs/mrf.md,
+        "Transfer"): the expectation counts ``pi_o``'s own exploration against it, so that an auxiliary policy with
+        the same best action but less spread was "preferred" on every state (Random Walk, with ``pi_o`` at 99.8).
 
         :param features: ``[B, F]``
         :param outputs: the policies' outputs at ``features``, when already computed
