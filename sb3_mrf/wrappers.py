@@ -225,7 +225,10 @@ class VectorRewardAdapter(_AppendShapingWrapper[ObsType, ActType], gym.utils.Rec
                 f"reward at index {self.original_index} plus shaping components {self.shaping_names[n_inner:]}."
             )
         if not np.all(np.isfinite(reward_vec)):
-            raise ValueError(f"The env returned a non-finite reward vector {reward_vec}.")
+            raise ValueError(
+                f"The env returned a non-finite reward vector {reward_vec}: look for a division by zero, a log of "
+                "zero or an overflow in its reward, or clip it."
+            )
         self._write_shaping_rewards(info, np.delete(reward_vec, self.original_index))
         return next_obs, float(reward_vec[self.original_index]), terminated, truncated, info
 
@@ -234,7 +237,10 @@ def _reward_dim(env: gym.Env) -> int:
     """Length of the reward vector declared by an MO env's ``reward_space``."""
     shape = env.get_wrapper_attr("reward_space").shape
     if shape is None or len(shape) != 1:
-        raise ValueError(f"Expected a 1-D reward_space, got shape {shape}.")
+        raise ValueError(
+            f"Expected a 1-D reward_space, one entry per objective, got shape {shape}: flatten the env's reward "
+            "vector (and its reward_space) first."
+        )
     return shape[0]
 
 

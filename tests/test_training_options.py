@@ -19,6 +19,7 @@ from stable_baselines3.common.vec_env import SubprocVecEnv, VecNormalize
 from sb3_mrf import MRF, MultiRewardReplayBuffer, ShapingRewardWrapper
 from sb3_mrf.mrf import mrf as mrf_module
 from sb3_mrf.mrf.policies import ComponentCritics, MRFPolicy
+from sb3_mrf.wrappers import SHAPING_INFO_KEY, VectorRewardAdapter, get_shaping_rewards
 from sb3_mrf.zoo import config_path
 
 TINY = dict(learning_starts=64, batch_size=32, seed=0, policy_kwargs=dict(net_arch=[32]))
@@ -284,3 +285,40 @@ def test_a_random_walk_without_states_raises():
 def test_a_missing_zoo_config_names_the_reinstall():
     with pytest.raises(FileNotFoundError, match=r"sb3-mrf's hyperparams/absent\.yml is missing .* reinstall sb3-mrf"):
         config_path("absent.yml")
+
+
+def test_a_shaping_vector_of_the_wrong_shape_names_the_declared_components():
+    expected = "info['shaping_rewards'] has shape (3,) but the env declares 2 shaping components ('a', 'b')"
+    with pytest.raises(ValueError, match=re.escape(expected)):
+        get_shaping_rewards({SHAPING_INFO_KEY: np.zeros(3)}, ("a", "b"))
+
+
+class VectorRewardEnv(gym.Env):
+    """An MO-Gymnasium-style env whose reward vector is ``reward`` at every step."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def __init__(self, reward: np.ndarray):
+        self.reward = np.asarray(reward, dtype=np.float32)
+        self.reward_space = gym.spaces.Box(-np.inf, np.inf, self.reward.shape, np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        return np.zeros(1, dtype=np.float32), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, bool, dict]:
+        return np.zeros(1, dtype=np.float32), self.reward, False, False, {}
+
+
+def test_a_non_finite_reward_vector_raises_naming_where_to_look():
+    env = VectorRewardAdapter(VectorRewardEnv(np.array([1.0, np.inf])), names=["speed"])
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"non-finite reward vector \[ 1. inf\]: look for a division by zero"):
+        env.step(np.zeros(1, dtype=np.float32))
+
+
+def test_a_reward_space_of_more_than_one_dimension_raises():
+    with pytest.raises(
+        ValueError, match=re.escape("Expected a 1-D reward_space, one entry per objective, got shape (2, 2)")
+    ):
+        VectorRewardAdapter(VectorRewardEnv(np.zeros((2, 2))))
