@@ -380,9 +380,9 @@ def test_without_shaping_one_gradient_step_is_sb3_sacs_from_the_same_weights(fix
             sac.logger.name_to_value[f"train/{key}"], rel=1e-4, abs=1e-6
         ), key
     hidden, _, head = mrf.actor.net
-    th.testing.assert_close(hidden.weight.grad[0], sac.actor.latent_pi[0].weight.grad.T, rtol=1e-3, atol=1e-6)
+    th.testing.assert_close(hidden.weight.grad[0], sac.actor.latent_pi[0].weight.grad.T, rtol=1e-5, atol=1e-6)
     sac_head_grad = th.cat([sac.actor.mu.weight.grad, sac.actor.log_std.weight.grad]).T
-    th.testing.assert_close(head.weight.grad[0], sac_head_grad, rtol=1e-3, atol=1e-6)
+    th.testing.assert_close(head.weight.grad[0], sac_head_grad, rtol=1e-5, atol=1e-6)
     th.testing.assert_close(mrf.log_ent_coef.grad, sac.log_ent_coef.grad, rtol=1e-4, atol=1e-7)
     th.testing.assert_close(mrf.log_ent_coef, sac.log_ent_coef, rtol=1e-5, atol=1e-7)
     # The critics' step and the Polyak update: the same weights after it
