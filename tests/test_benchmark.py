@@ -114,6 +114,10 @@ def test_methods_map_to_the_shipped_configs():
         make_run_spec("HungryThirsty-v0", "sac_pbrs", 0, "small", "out")
     with pytest.raises(ValueError, match="Discrete"):
         make_run_spec("HopperShaped-v5", "dqn", 0, "small", "out")
+    with pytest.raises(ValueError, match="unknown method 'ppo', expected one of"):
+        make_run_spec("RandomWalk-v0", "ppo", 0, "small", "out")
+    with pytest.raises(ValueError, match="unknown backend 'slurm', expected 'local' or 'ray'"):
+        benchmark.run_all([], backend="slurm")
 
 
 def test_hungry_thirsty_runs_the_papers_component_lists(tmp_path):
