@@ -150,7 +150,7 @@ class MRF(OffPolicyAlgorithm):
     from them with learned confidences lambda.
 
     Paper: "Multi-Reward Fusion: Learn from Other Policies by Distilling" (withdrawn ICLR 2023 submission).
-    Every equation is read as in the project's ``MRF_SPEC.md``; ``docs/mrf.md`` lists the deviations.
+    Every equation is read as in ``docs/mrf.md``, "The equations, as implemented", which lists the deviations.
 
     The environment must emit its ``n`` shaping rewards ``f_i`` in ``info["shaping_rewards"]`` and name them
     in ``shaping_names`` (see ``sb3_mrf.ShapingRewardWrapper``). Auxiliary component ``i`` learns SAC on
@@ -190,7 +190,7 @@ class MRF(OffPolicyAlgorithm):
         ``pi_o`` follows ``Q_o`` alone. Above 1, ``pi_o`` distils the auxiliary policies that lambda trusts
         (an option beyond the paper, see the docs)
     :param fusion: ``"q"``, the paper's fusion of raw critic values, or ``"advantage"``, the offset- and
-        scale-free fusion of advantages (``MRF_SPEC.md``, "A known weakness")
+        scale-free fusion of advantages (``docs/mrf.md``, "A known weakness")
     :param transfer: how ``pi_o`` learns from the auxiliary policies: ``"paper"``, Eq. 8 alone, or ``"guided"``,
         Eq. 8 plus critic-guided distillation, a pull ``beta(s) KL(pi_o || pi_g)`` towards the auxiliary policy
         ``g`` whose action the target critic ``Q_o`` rates highest, only where it rates it above ``pi_o``'s own
@@ -202,7 +202,8 @@ class MRF(OffPolicyAlgorithm):
         ``"scheduled"``, segments acted by an auxiliary policy chosen by ``Q_o``'s rating (beyond the paper).
         ``predict`` always acts with ``pi_o``
     :param behaviour_kwargs: keyword arguments of ``sb3_mrf.mrf.transfer.BehaviourSchedule`` (``segment_length``,
-        ``initial_share``, ``final_share``, ``anneal_fraction``, ``greedy_fraction``)
+        ``initial_share``, ``final_share``, ``anneal_fraction``, ``greedy_fraction``, ``preferred_share``; its
+        ``preference_margin`` defaults to ``guide_margin``)
     :param target_bootstrap: the target critic's bootstrap in Eq. 6: ``"own"``, SAC's ``pi_o``'s soft value, or
         ``"best"``, the best of that and ``Q_o`` at each auxiliary policy's mode, so that ``Q_o`` learns the value of
         what an auxiliary policy reaches (beyond the paper, see ``docs/mrf.md``, "Transfer")
@@ -439,7 +440,10 @@ class MRF(OffPolicyAlgorithm):
         if self.behaviour == "scheduled" and self.n_auxiliary > 0 and self.behaviour_schedule is None:
             # Seeded from the global generator, which `set_random_seed` has seeded with `seed`.
             self.behaviour_schedule = BehaviourSchedule(
-                self.n_envs, self.n_auxiliary, seed=int(np.random.randint(2**31)), **self.behaviour_kwargs
+                self.n_envs,
+                self.n_auxiliary,
+                seed=int(np.random.randint(2**31)),
+                **{"preference_margin": self.guide_margin, **self.behaviour_kwargs},
             )
         self._restore_saved_rng_states()
 
@@ -527,7 +531,7 @@ class MRF(OffPolicyAlgorithm):
         starting = schedule.segment_starts()
         if len(starting) > 0:
             obs_tensor, _ = self.policy.obs_to_tensor(self._last_obs)
-            ratings = self.rate_component_actions(self.policy.features(obs_tensor))[:-1]  # [m, n_envs]
+            ratings = self.rate_component_actions(self.policy.features(obs_tensor))  # [C, n_envs]
             schedule.choose(starting, ratings[:, starting].cpu().numpy(), self._current_progress_remaining)
         with self.policy.acting_as(th.as_tensor(schedule.acting, device=self.device)):
             return super()._sample_action(learning_starts, action_noise, n_envs)
@@ -672,7 +676,8 @@ class MRF(OffPolicyAlgorithm):
 
     def _gaussian_baseline(self, features: th.Tensor, target_mean: th.Tensor, target_log_std: th.Tensor) -> th.Tensor:
         """
-        Box ``b_c(s)``: a few-point estimate of ``E_{a ~ pi_o} Q_c(s, a)`` (spec), ``[C, B]``, detached.
+        Box ``b_c(s)``: a few-point estimate of ``E_{a ~ pi_o} Q_c(s, a)``, ``[C, B]``, detached (docs/mrf.md,
+        "A known weakness").
 
         The points are the unscented transform's ``2 dim(A)`` sigma points ``mu +- sqrt(dim(A)) std e_d``
         before the tanh: deterministic (so ``lambda_weights`` is repeatable) and exact for a ``Q`` quadratic
@@ -708,6 +713,46 @@ class MRF(OffPolicyAlgorithm):
         scale = th.where(th.isnan(scale), th.ones_like(scale), scale)
         return fuse(q_values, free_weights, baseline, scale if baseline is not None else None)
 
+    def _fusion_at_mode(
+        self,
+        features: th.Tensor,
+        outputs: PolicyOutputs,
+        q_values: th.Tensor | None = None,
+        scale_update_values: th.Tensor | None = None,
+    ) -> tuple[Fusion, th.Tensor, th.Tensor | None]:
+        """
+        Eq. 1-4 at ``pi_o``'s mode ``a_bar``, and lambda there, the confidences of Eq. 8's KL term: the one
+        computation of lambda that the losses and ``lambda_weights`` share.
+
+        Box: at ``a_bar = tanh(mu_o)``, detached. Discrete: at every action, and lambda at the mode is lambda
+        weighted by ``pi_o(a|s)``, detached like ``a_bar``. With ``fusion="advantage"`` the baseline ``b_c(s)``
+        estimates ``E_{a ~ pi_o} Q_c(s, a)`` (Box: ``_gaussian_baseline``; Discrete: exact).
+
+        :param q_values: ``min_k Q_c`` at the fused actions, when already computed: Box ``[C, B]`` at ``a_bar``,
+            Discrete ``[C, B, n_actions]``
+        :param scale_update_values: training only: values whose advantages move the running advantage scale
+            before the fusion (Box: at ``pi_o``'s sample ``[C, B]``; Discrete: ``q_values``)
+        :return: the fusion (Box ``[m, B]``; Discrete ``[m, B, n_actions]``), lambda at the mode ``[m, B]`` and
+            the baseline (None under ``fusion="q"``)
+        """
+        if isinstance(outputs, CategoricalOutputs):
+            mode, mode_weights = None, outputs.log_probs[-1].detach().exp()  # pi_o(a|s) [B, n]
+            q_values = self.critic.min_q(features) if q_values is None else q_values  # [C, B, n]
+        else:
+            mode, mode_weights = th.tanh(outputs.mean[-1]).detach(), None  # a_bar [B, A]
+            q_values = self.critic.min_q(features, mode) if q_values is None else q_values  # [C, B]
+        baseline = None
+        if self.fusion == "advantage" and mode_weights is not None:
+            baseline = (mode_weights * q_values).sum(dim=-1, keepdim=True)  # [C, B, 1]
+        elif self.fusion == "advantage":
+            baseline = self._gaussian_baseline(features, outputs.mean[-1], outputs.log_std[-1])  # [C, B]
+        if baseline is not None and scale_update_values is not None:
+            self._update_advantage_scale(scale_update_values - baseline)
+        fusion = self._fuse(features, mode, q_values, baseline)
+        if mode_weights is None:
+            return fusion, fusion.confidences, baseline
+        return fusion, (mode_weights * fusion.confidences).sum(dim=-1), baseline
+
     def _values_and_action_gradients(self, features: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """``min_k Q_c(s, a)`` ``[C, B]`` and its action gradient per component ``[C, B, A]``, both detached."""
         per_component = actions.detach().expand(self.policy.n_components, *actions.shape).clone().requires_grad_(True)
@@ -720,10 +765,10 @@ class MRF(OffPolicyAlgorithm):
         """
         The ``alpha`` dividing each ``q_i`` in Eq. 8: the target's own temperature ``alpha_o`` for every ``i``.
 
-        A deviation from the spec's ``alpha_i``: Eq. 2 bounds ``KL(pi_o || exp(Q_o / alpha) / Z)`` with one
-        ``alpha``, and only with ``alpha_o`` there does ``pi_o``'s entropy answer to ``alpha_o``. With ``alpha_i``,
-        Eq. 9's rule for ``alpha_o`` has no feedback: it grew without bound (0.2 to 1e3 within 8k steps on
-        Pendulum-v1), and the target critic's bootstrap with it.
+        A deviation from the paper's ``alpha_i`` (docs/mrf.md, "Deviations"): Eq. 2 bounds
+        ``KL(pi_o || exp(Q_o / alpha) / Z)`` with one ``alpha``, and only with ``alpha_o`` there does ``pi_o``'s
+        entropy answer to ``alpha_o``. With ``alpha_i``, Eq. 9's rule for ``alpha_o`` has no feedback: it grew
+        without bound (0.2 to 1e3 within 8k steps on Pendulum-v1), and the target critic's bootstrap with it.
 
         :return: ``[m]``
         """
@@ -763,11 +808,7 @@ class MRF(OffPolicyAlgorithm):
 
         mode_q, mode_grads = self._values_and_action_gradients(features, mode)  # [C, B], [C, B, A]
         sample_q = self.critic.min_q(features, outputs.target_action)  # [C, B], differentiable in the action
-        baseline = None
-        if self.fusion == "advantage":
-            baseline = self._gaussian_baseline(features, target_mean.detach(), target_log_std.detach())  # [C, B]
-            self._update_advantage_scale(sample_q - baseline)
-        fusion_at_mode = self._fuse(features, mode, mode_q, baseline)  # [m, B]
+        fusion_at_mode, _, baseline = self._fusion_at_mode(features, outputs, mode_q, scale_update_values=sample_q)
         fusion_at_sample = self._fuse(features, outputs.target_action, sample_q, baseline)  # [m, B]
 
         kl_to_aux = diagonal_gaussian_kl(target_mean, target_log_std, aux_mean, aux_log_std)  # [m, B]
@@ -795,7 +836,7 @@ class MRF(OffPolicyAlgorithm):
         self, features: th.Tensor, log_probs: th.Tensor, ent_coef: th.Tensor
     ) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
         """
-        Eq. 8 and Eq. 5 for Discrete actions (spec): every expectation over actions is exact.
+        Eq. 8 and Eq. 5 for Discrete actions (docs/mrf.md, "The equations, as implemented"): every expectation is exact.
 
         Lambda "at ``a_bar``" is lambda weighted by ``pi_o(a|s)`` (detached, like ``a_bar``); ``dQ/da`` in Eq. 5 is
         the centred action-value vector ``Q(s, .) - mean_a Q(s, .)``, and ``w^2`` is weighted like lambda.
@@ -807,14 +848,11 @@ class MRF(OffPolicyAlgorithm):
         target_probs = target_log_probs.exp()  # [B, n]
         mode_weights = target_probs.detach()  # [B, n]
         q_values = self.critic.min_q(features)  # [C, B, n]
-        baseline = None
-        if self.fusion == "advantage":
-            baseline = (mode_weights * q_values).sum(dim=-1, keepdim=True)  # exact E_{a ~ pi_o} Q_c(s, a) [C, B, 1]
-            self._update_advantage_scale(q_values - baseline)
-        fusion = self._fuse(features, None, q_values, baseline)  # [m, B, n]
+        fusion, mode_confidences, _ = self._fusion_at_mode(
+            features, CategoricalOutputs(log_probs), q_values, scale_update_values=q_values
+        )  # [m, B, n], [m, B]
 
         kl_to_aux = (target_probs * (target_log_probs - aux_log_probs)).sum(dim=-1)  # [m, B]
-        mode_confidences = (mode_weights * fusion.confidences).sum(dim=-1)  # [m, B]
         bound = distillation_bound(
             mode_confidences,
             kl_to_aux,
@@ -858,9 +896,9 @@ class MRF(OffPolicyAlgorithm):
         The target critic's rating of every component's policy at each state, ``Q_o(s, a_c)`` at ``pi_c``'s mode:
         the guide's and the schedule's measure of worth on ``r_o``.
 
-        Discrete too is rated at the mode, not at ``E_{a ~ pi_c} Q_o(s, a)`` as the spec reads the discrete case:
-        the expectation counts ``pi_o``'s own exploration against it, so that an auxiliary policy with the same
-        best action but less spread was "preferred" on every state (Random Walk, with ``pi_o`` at 99.8).
+        Discrete too is rated at the mode, not at ``E_{a ~ pi_c} Q_o(s, a)``, the first design (docs/mrf.md,
+        "Transfer"): the expectation counts ``pi_o``'s own exploration against it, so that an auxiliary policy with
+        the same best action but less spread was "preferred" on every state (Random Walk, with ``pi_o`` at 99.8).
 
         :param features: ``[B, F]``
         :param outputs: the policies' outputs at ``features``, when already computed
@@ -1025,10 +1063,12 @@ class MRF(OffPolicyAlgorithm):
             features = self.policy.features(data.observations)  # [B, F]
             next_features = self.policy.features(data.next_observations)  # [B, F]
             ent_coef = self._ent_coefs()  # [C]
+            outputs = self._soft_state_values(features, self.critic, ent_coef)[2]
+            # Box [C, K, B] and the pre-tanh means [C, B, A]; Discrete [C, K, B, n] and the log-probabilities [C, B, n]
             if self.policy.discrete:
-                critic_values, policy_outputs = self.critic(features), self.actor(features)  # [C, K, B, n], [C, B, n]
+                critic_values, policy_outputs = self.critic(features), outputs.log_probs
             else:
-                critic_values, policy_outputs = self.critic(features, data.actions), self.actor(features)[0]
+                critic_values, policy_outputs = self.critic(features, data.actions), outputs.mean
             quantities = {
                 "reward r_o + f_c": self._component_rewards(data),  # [C, B]
                 "temperature alpha_c": ent_coef,  # [C]
@@ -1039,12 +1079,8 @@ class MRF(OffPolicyAlgorithm):
             scale = self.policy.advantage_scale  # [C], all NaN until first measured
             if self.fusion == "advantage" and not th.isnan(scale).all():
                 quantities["advantage scale"] = scale
-            if self.n_auxiliary > 0 and self.policy.discrete:
-                q_values = self.critic.min_q(features)  # [C, B, n]
-                quantities["lambda"] = self._fuse(features, None, q_values, None).confidences  # [m, B, n]
-            elif self.n_auxiliary > 0:
-                mode = th.tanh(policy_outputs[-1])  # [B, A]
-                quantities["lambda"] = self._fuse(features, mode, self.critic.min_q(features, mode), None).confidences
+            if self.n_auxiliary > 0:
+                quantities["lambda"] = self._fusion_at_mode(features, outputs)[1]  # [m, B]
         for quantity, values in quantities.items():
             finite = th.isfinite(values).reshape(values.shape[0], -1).all(dim=1)  # [C] (lambda: [m])
             if not finite.all():
@@ -1065,17 +1101,12 @@ class MRF(OffPolicyAlgorithm):
             if self.n_auxiliary == 0:
                 return np.zeros((features.shape[0], 0), dtype=np.float32)
             if self.policy.discrete:
-                mode_weights = self.actor(features)[-1].exp()  # [B, n]
-                q_values = self.critic.min_q(features)  # [C, B, n]
-                baseline = (mode_weights * q_values).sum(-1, keepdim=True) if self.fusion == "advantage" else None
-                confidences = (mode_weights * self._fuse(features, None, q_values, baseline).confidences).sum(-1)
+                outputs: PolicyOutputs = CategoricalOutputs(self.actor(features))
             else:
                 mean, log_std = self.actor(features)  # [C, B, A]
-                mode = th.tanh(mean[-1])  # [B, A]
-                baseline = (
-                    self._gaussian_baseline(features, mean[-1], log_std[-1]) if self.fusion == "advantage" else None
-                )
-                confidences = self._fuse(features, mode, self.critic.min_q(features, mode), baseline).confidences
+                # Lambda at the mode reads no sample of pi_o: its mode stands in for one.
+                outputs = GaussianOutputs(mean, log_std, th.tanh(mean[-1]), mean[-1])
+            confidences = self._fusion_at_mode(features, outputs)[1]  # [m, B]
         return confidences.T.cpu().numpy()
 
     def shaping_report(self, eval_env: GymEnv | None = None, n_eval_episodes: int = 5) -> ShapingReport:
