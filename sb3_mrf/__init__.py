@@ -4,9 +4,9 @@ Importing the package registers its environments with gymnasium (``sb3_mrf.envs`
 """
 
 from sb3_mrf import envs  # noqa: F401  (registers the environment ids)
-from sb3_mrf.buffers import MultiRewardReplayBuffer, ShapingInfoError
+from sb3_mrf.buffers import MultiRewardDictReplayBuffer, MultiRewardReplayBuffer, ShapingInfoError
 from sb3_mrf.callbacks import LambdaLoggerCallback
-from sb3_mrf.mrf import MRF, MlpPolicy, MRFPolicy
+from sb3_mrf.mrf import MRF, CnnPolicy, MlpPolicy, MRFPolicy, MultiInputPolicy
 from sb3_mrf.wrappers import (
     InfoRewardTermsWrapper,
     PotentialShapingWrapper,
@@ -19,10 +19,13 @@ __version__ = "0.1.0"
 
 __all__ = [
     "MRF",
+    "CnnPolicy",
     "InfoRewardTermsWrapper",
     "LambdaLoggerCallback",
     "MRFPolicy",
     "MlpPolicy",
+    "MultiInputPolicy",
+    "MultiRewardDictReplayBuffer",
     "MultiRewardReplayBuffer",
     "PotentialShapingWrapper",
     "ShapingInfoError",

@@ -5,7 +5,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_mrf.wrappers import SHAPING_INFO_KEY
@@ -124,6 +124,35 @@ class MultiRewardReplayBuffer(ReplayBuffer):
             self._normalize_obs(next_obs, env),
             dones.reshape(-1, 1),
             self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env),
-            self._normalize_reward(self.shaping_rewards[batch_inds, env_indices, :], env),
         )
-        return MultiRewardReplayBufferSamples(*tuple(map(self.to_torch, data)))
+        return MultiRewardReplayBufferSamples(
+            *tuple(map(self.to_torch, data)), self._sample_shaping_rewards(batch_inds, env_indices, env)
+        )
+
+    def _sample_shaping_rewards(
+        self, batch_inds: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None
+    ) -> th.Tensor:
+        """The shaping rewards of the sampled rows ``[batch, n]``, normalised like the reward."""
+        return self.to_torch(self._normalize_reward(self.shaping_rewards[batch_inds, env_indices, :], env))
+
+
+class MultiRewardDictReplayBuffer(MultiRewardReplayBuffer, DictReplayBuffer):
+    """
+    SB3's ``DictReplayBuffer`` that also stores the ``n`` shaping rewards of every transition, for Dict observations.
+
+    Storage and ``add`` are ``DictReplayBuffer``'s and ``MultiRewardReplayBuffer``'s; sampling is
+    ``DictReplayBuffer``'s, plus the shaping rewards of the same rows. ``optimize_memory_usage`` is not supported,
+    as in SB3.
+    """
+
+    def _get_samples(  # type: ignore[override]
+        self, batch_inds: np.ndarray, env: VecNormalize | None = None
+    ) -> MultiRewardReplayBufferSamples:
+        # The parent's first and only draw is the env index of each row: replay it to read the same rows' shaping.
+        # tests/test_extractors.py checks that shaping rewards still match their transitions with several envs.
+        random_state = np.random.get_state()
+        samples = DictReplayBuffer._get_samples(self, batch_inds, env)
+        np.random.set_state(random_state)
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        shaping_rewards = self._sample_shaping_rewards(batch_inds, env_indices, env)
+        return MultiRewardReplayBufferSamples(**samples._asdict(), shaping_rewards=shaping_rewards)

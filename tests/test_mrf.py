@@ -126,7 +126,7 @@ def test_a_kl_coef_above_one_makes_pi_o_distil_the_auxiliary_policies_that_lambd
         model.learn(600)
         obs = observation_batch(env, 256)
         with th.no_grad():
-            mean, log_std = model.actor(model.policy.features(th.as_tensor(obs)))
+            mean, log_std = model.actor(model.policy.actor_features(th.as_tensor(obs)))
             kl = diagonal_gaussian_kl(mean[-1], log_std[-1], mean[:-1], log_std[:-1])  # [m, B]
         return float((th.as_tensor(model.lambda_weights(obs)).T * kl).sum(dim=0).mean())
 
@@ -513,9 +513,9 @@ def test_unsupported_action_space_raises(action_space: spaces.Space):
 
 
 @pytest.mark.parametrize("policy", ["MlpPolicy", MlpPolicy])
-def test_dict_observation_space_raises(policy):
-    observation_space = spaces.Dict({"x": spaces.Box(-1.0, 1.0, (2,), np.float32)})
-    with pytest.raises(ValueError, match=r"MRF supports flat observations .* got Dict. Flatten them"):
+def test_tuple_observation_space_raises(policy):
+    observation_space = spaces.Tuple([spaces.Box(-1.0, 1.0, (2,), np.float32)])
+    with pytest.raises(ValueError, match=r"got Tuple. Make it a Dict \(MultiInputPolicy\), or flatten it"):
         MRF(policy, ToyShapingEnv(observation_space=observation_space))
 
 

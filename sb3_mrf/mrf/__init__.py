@@ -1,4 +1,4 @@
 from sb3_mrf.mrf.mrf import MRF
-from sb3_mrf.mrf.policies import MlpPolicy, MRFPolicy
+from sb3_mrf.mrf.policies import CnnPolicy, MlpPolicy, MRFPolicy, MultiInputPolicy
 
-__all__ = ["MRF", "MRFPolicy", "MlpPolicy"]
+__all__ = ["MRF", "CnnPolicy", "MRFPolicy", "MlpPolicy", "MultiInputPolicy"]

@@ -13,11 +13,16 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.common.utils import get_parameters_by_name, polyak_update
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.her.her_replay_buffer import HerReplayBuffer
 
-from sb3_mrf.buffers import MultiRewardReplayBuffer, MultiRewardReplayBufferSamples, ShapingInfoError
+from sb3_mrf.buffers import (
+    MultiRewardDictReplayBuffer,
+    MultiRewardReplayBuffer,
+    MultiRewardReplayBufferSamples,
+    ShapingInfoError,
+)
 from sb3_mrf.mrf.fusion import (
     REG_NORMS,
     Fusion,
@@ -29,12 +34,15 @@ from sb3_mrf.mrf.fusion import (
     similarity_penalty,
 )
 from sb3_mrf.mrf.policies import (
+    CnnPolicy,
     ComponentActors,
     ComponentCategoricalActors,
     ComponentCritics,
+    Features,
     LambdaCalculator,
     MlpPolicy,
     MRFPolicy,
+    MultiInputPolicy,
     sample_squashed_gaussian,
     squashed_gaussian_log_prob,
 )
@@ -103,11 +111,11 @@ def read_shaping_names(env: VecEnv) -> tuple[str, ...]:
 
 
 def check_observation_space(observation_space: spaces.Space | None) -> None:
-    """MRF's networks read flat observations: reject Dict and Tuple spaces, naming the fix."""
-    if isinstance(observation_space, spaces.Dict | spaces.Tuple):
+    """Reject Tuple observations, which SB3's extractors do not read, naming the fix."""
+    if isinstance(observation_space, spaces.Tuple):
         raise ValueError(
-            "MRF supports flat observations (Box, Discrete, MultiDiscrete, MultiBinary), got "
-            f"{type(observation_space).__name__}. Flatten them, e.g. with gymnasium.wrappers.FlattenObservation."
+            "MRF supports Box (images included), Discrete, MultiDiscrete, MultiBinary and Dict observations, got "
+            "Tuple. Make it a Dict (MultiInputPolicy), or flatten it with gymnasium.wrappers.FlattenObservation."
         )
 
 
@@ -141,7 +149,8 @@ class MRF(OffPolicyAlgorithm):
     no extra auxiliary component) MRF is SAC. Box actions use tanh-squashed Gaussian policies as SAC;
     Discrete actions use categorical policies and exact expectations over actions (SAC-Discrete).
 
-    :param policy: the policy model to use (``"MlpPolicy"``)
+    :param policy: the policy model to use (``"MlpPolicy"``, ``"CnnPolicy"`` for images, ``"MultiInputPolicy"`` for
+        Dict observations)
     :param env: the environment to learn from (if registered in Gym, can be str)
     :param learning_rate: learning rate of every optimizer; it can be a function of the remaining progress
     :param buffer_size: size of the replay buffer
@@ -153,6 +162,7 @@ class MRF(OffPolicyAlgorithm):
     :param gradient_steps: gradient steps after each rollout; -1 means as many as environment steps
     :param action_noise: action noise added to ``pi_o``'s actions (None by default)
     :param replay_buffer_class: a ``MultiRewardReplayBuffer`` subclass; None picks ``MultiRewardReplayBuffer``
+        (``MultiRewardDictReplayBuffer`` for Dict observations)
     :param replay_buffer_kwargs: keyword arguments of the replay buffer
     :param optimize_memory_usage: the memory-efficient replay buffer variant (needs
         ``replay_buffer_kwargs=dict(handle_timeout_termination=False)``, as in SB3)
@@ -201,7 +211,11 @@ class MRF(OffPolicyAlgorithm):
     :param _init_setup_model: whether to build the networks at the creation of the instance
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy,
+        "CnnPolicy": CnnPolicy,
+        "MultiInputPolicy": MultiInputPolicy,
+    }
     policy: MRFPolicy
     actor: ComponentActors | ComponentCategoricalActors
     critic: ComponentCritics
@@ -379,8 +393,10 @@ class MRF(OffPolicyAlgorithm):
         check_observation_space(self.observation_space)
         if self.replay_buffer_class is not None and issubclass(self.replay_buffer_class, HerReplayBuffer):
             raise ValueError(
-                "HerReplayBuffer is not supported by MRF: HER relabels the scalar reward, not the shaping rewards. "
-                "Leave replay_buffer_class=None (MultiRewardReplayBuffer)."
+                "HerReplayBuffer is not supported by MRF: HER relabels a transition's goal and recomputes its scalar "
+                "reward with compute_reward, but not the shaping rewards, which would stay those of the original "
+                "goal. Leave replay_buffer_class=None (MultiRewardReplayBuffer, MultiRewardDictReplayBuffer for Dict "
+                "observations)."
             )
         if self.replay_buffer_class is not None and not issubclass(self.replay_buffer_class, MultiRewardReplayBuffer):
             raise ValueError(
@@ -390,7 +406,9 @@ class MRF(OffPolicyAlgorithm):
 
     def _setup_model(self) -> None:
         self._check_setup()
-        self.replay_buffer_class = self.replay_buffer_class or MultiRewardReplayBuffer
+        if self.replay_buffer_class is None:
+            dict_observations = isinstance(self.observation_space, spaces.Dict)
+            self.replay_buffer_class = MultiRewardDictReplayBuffer if dict_observations else MultiRewardReplayBuffer
         self.replay_buffer_kwargs["n_shaping"] = len(self.shaping_names)
         self.policy_kwargs["n_auxiliary"] = self.n_auxiliary
         super()._setup_model()
@@ -427,6 +445,8 @@ class MRF(OffPolicyAlgorithm):
         self.critic = self.policy.critic
         self.critic_target = self.policy.critic_target
         self.lambda_net = self.policy.lambda_net
+        self.batch_norm_stats = get_parameters_by_name(self.critic, ["running_"])
+        self.batch_norm_stats_target = get_parameters_by_name(self.critic_target, ["running_"])
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         self._check_shaping_names(self._wrap_env(env, verbose=0))  # before the model takes the env
@@ -506,7 +526,7 @@ class MRF(OffPolicyAlgorithm):
         return (data.rewards + th.cat([data.shaping_rewards, no_shaping], dim=1)).T
 
     def _soft_state_values(
-        self, features: th.Tensor, critic: ComponentCritics, ent_coef: th.Tensor
+        self, features: Features, critic: ComponentCritics, ent_coef: th.Tensor
     ) -> tuple[th.Tensor, th.Tensor, PolicyOutputs]:
         """
         Every component's soft value under its own policy, ``E_{a ~ pi_c} [min_k Q_c(s, a) - alpha_c log pi_c(a|s)]``.
@@ -517,18 +537,18 @@ class MRF(OffPolicyAlgorithm):
         :return: the soft values ``[C, B]``, ``E log pi_c(a|s)`` ``[C, B]`` and the policies' outputs
         """
         if self.policy.discrete:
-            log_probs = self.actor(features)  # [C, B, n_actions]
+            log_probs = self.actor(features.actor)  # [C, B, n_actions]
             probs = log_probs.exp()
-            q_values = critic.min_q(features)  # [C, B, n_actions]
+            q_values = critic.min_q(features.critic)  # [C, B, n_actions]
             soft_values = (probs * (q_values - ent_coef.view(-1, 1, 1) * log_probs)).sum(dim=-1)  # [C, B]
             return soft_values, (probs * log_probs).sum(dim=-1), CategoricalOutputs(log_probs)
-        mean, log_std = self.actor(features)  # [C, B, A]
+        mean, log_std = self.actor(features.actor)  # [C, B, A]
         actions, pre_tanh, log_prob = sample_squashed_gaussian(mean, log_std)  # [C, B, A], [C, B, A], [C, B]
-        soft_values = critic.min_q(features, actions) - ent_coef.unsqueeze(1) * log_prob  # [C, B]
+        soft_values = critic.min_q(features.critic, actions) - ent_coef.unsqueeze(1) * log_prob  # [C, B]
         return soft_values, log_prob, GaussianOutputs(mean, log_std, actions[-1], pre_tanh[-1])
 
     def _critic_loss(
-        self, data: MultiRewardReplayBufferSamples, features: th.Tensor, next_features: th.Tensor, ent_coef: th.Tensor
+        self, data: MultiRewardReplayBufferSamples, features: th.Tensor, next_features: Features, ent_coef: th.Tensor
     ) -> tuple[th.Tensor, th.Tensor | None]:
         """
         Eq. 6 for every component and ensemble member, in one batched pass, plus EDAC's diversity term.
@@ -538,6 +558,8 @@ class MRF(OffPolicyAlgorithm):
         the target component bootstraps from the best of ``pi_o``'s soft value and ``Qbar_o`` at each auxiliary
         policy's mode (``_best_policy_bootstrap``).
 
+        :param features: the critics' features of the observations ``[B, F_q]``
+        :param next_features: the next observations' features, the critics' part from the target critics
         :return: the critic loss, and the diversity term when it is on
         """
         n_comp, n_crit = self.policy.n_components, self.policy.n_critics
@@ -565,7 +587,7 @@ class MRF(OffPolicyAlgorithm):
         return critic_loss + self.critic_diversity_coef * diversity, diversity
 
     def _best_policy_bootstrap(
-        self, next_features: th.Tensor, next_outputs: PolicyOutputs, target_soft_value: th.Tensor
+        self, next_features: Features, next_outputs: PolicyOutputs, target_soft_value: th.Tensor
     ) -> th.Tensor:
         """
         ``max(V_o(s'), max_i Qbar_o(s', a_i'))``, ``a_i'`` auxiliary ``i``'s mode at ``s'``: the target critic's
@@ -668,7 +690,7 @@ class MRF(OffPolicyAlgorithm):
         return ent_coef[-1:].expand(self.n_auxiliary)
 
     def _target_policy_loss(
-        self, features: th.Tensor, outputs: PolicyOutputs, ent_coef: th.Tensor
+        self, features: Features, outputs: PolicyOutputs, ent_coef: th.Tensor
     ) -> tuple[th.Tensor, th.Tensor, th.Tensor | None, dict[str, th.Tensor]]:
         """
         Eq. 8, the target policy's bound, Eq. 5, the similarity regulariser of the lambda calculator, and with
@@ -685,7 +707,7 @@ class MRF(OffPolicyAlgorithm):
         return self._gaussian_target_policy_loss(features, outputs, ent_coef)
 
     def _gaussian_target_policy_loss(
-        self, features: th.Tensor, outputs: GaussianOutputs, ent_coef: th.Tensor
+        self, features: Features, outputs: GaussianOutputs, ent_coef: th.Tensor
     ) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
         """
         Eq. 8 and Eq. 5 for Box actions.
@@ -699,14 +721,14 @@ class MRF(OffPolicyAlgorithm):
         aux_mean, aux_log_std = outputs.mean[:n_aux].detach(), outputs.log_std[:n_aux].detach()  # [m, B, A]
         mode = th.tanh(target_mean).detach()  # a_bar [B, A]
 
-        mode_q, mode_grads = self._values_and_action_gradients(features, mode)  # [C, B], [C, B, A]
-        sample_q = self.critic.min_q(features, outputs.target_action)  # [C, B], differentiable in the action
+        mode_q, mode_grads = self._values_and_action_gradients(features.critic, mode)  # [C, B], [C, B, A]
+        sample_q = self.critic.min_q(features.critic, outputs.target_action)  # [C, B], differentiable in the action
         baseline = None
         if self.fusion == "advantage":
-            baseline = self._gaussian_baseline(features, target_mean.detach(), target_log_std.detach())  # [C, B]
+            baseline = self._gaussian_baseline(features.critic, target_mean.detach(), target_log_std.detach())  # [C, B]
             self._update_advantage_scale(sample_q - baseline)
-        fusion_at_mode = self._fuse(features, mode, mode_q, baseline)  # [m, B]
-        fusion_at_sample = self._fuse(features, outputs.target_action, sample_q, baseline)  # [m, B]
+        fusion_at_mode = self._fuse(features.critic, mode, mode_q, baseline)  # [m, B]
+        fusion_at_sample = self._fuse(features.critic, outputs.target_action, sample_q, baseline)  # [m, B]
 
         kl_to_aux = diagonal_gaussian_kl(target_mean, target_log_std, aux_mean, aux_log_std)  # [m, B]
         aux_log_prob = squashed_gaussian_log_prob(outputs.target_pre_tanh, aux_mean, aux_log_std)  # [m, B]
@@ -728,7 +750,7 @@ class MRF(OffPolicyAlgorithm):
         return bound.mean(), regulariser, guidance_loss, diagnostics
 
     def _categorical_target_policy_loss(
-        self, features: th.Tensor, log_probs: th.Tensor, ent_coef: th.Tensor
+        self, features: Features, log_probs: th.Tensor, ent_coef: th.Tensor
     ) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
         """
         Eq. 8 and Eq. 5 for Discrete actions (spec): every expectation over actions is exact.
@@ -742,12 +764,12 @@ class MRF(OffPolicyAlgorithm):
         target_log_probs, aux_log_probs = log_probs[-1], log_probs[:n_aux].detach()  # [B, n], [m, B, n]
         target_probs = target_log_probs.exp()  # [B, n]
         mode_weights = target_probs.detach()  # [B, n]
-        q_values = self.critic.min_q(features)  # [C, B, n]
+        q_values = self.critic.min_q(features.critic)  # [C, B, n]
         baseline = None
         if self.fusion == "advantage":
             baseline = (mode_weights * q_values).sum(dim=-1, keepdim=True)  # exact E_{a ~ pi_o} Q_c(s, a) [C, B, 1]
             self._update_advantage_scale(q_values - baseline)
-        fusion = self._fuse(features, None, q_values, baseline)  # [m, B, n]
+        fusion = self._fuse(features.critic, None, q_values, baseline)  # [m, B, n]
 
         kl_to_aux = (target_probs * (target_log_probs - aux_log_probs)).sum(dim=-1)  # [m, B]
         mode_confidences = (mode_weights * fusion.confidences).sum(dim=-1)  # [m, B]
@@ -771,7 +793,7 @@ class MRF(OffPolicyAlgorithm):
         return bound.mean(), regulariser, guidance_loss, diagnostics
 
     def _guidance(
-        self, features: th.Tensor, outputs: PolicyOutputs, kl_to_aux: th.Tensor, diagnostics: dict[str, th.Tensor]
+        self, features: Features, outputs: PolicyOutputs, kl_to_aux: th.Tensor, diagnostics: dict[str, th.Tensor]
     ) -> th.Tensor | None:
         """
         With ``transfer="guided"``, the guide's pull on ``pi_o`` (``guided_distillation_loss``), and its diagnostics
@@ -786,7 +808,7 @@ class MRF(OffPolicyAlgorithm):
         return guided_distillation_loss(kl_to_aux, guidance)
 
     def rate_component_actions(
-        self, features: th.Tensor, outputs: PolicyOutputs | None = None, critic: ComponentCritics | None = None
+        self, features: Features, outputs: PolicyOutputs | None = None, critic: ComponentCritics | None = None
     ) -> th.Tensor:
         """
         The target critic's rating of every component's policy at each state, ``Q_o(s, a_c)`` at ``pi_c``'s mode:
@@ -796,7 +818,7 @@ class MRF(OffPolicyAlgorithm):
         the expectation counts ``pi_o``'s own exploration against it, so that an auxiliary policy with the same
         best action but less spread was "preferred" on every state (Random Walk, with ``pi_o`` at 99.8).
 
-        :param features: ``[B, F]``
+        :param features: the states' features, the critics' part from ``critic``'s extractor (``MRFPolicy.features``)
         :param outputs: the policies' outputs at ``features``, when already computed
         :param critic: the critics to rate with (default: ``self.critic``; the bootstrap uses the target critics)
         :return: ``[C, B]``, auxiliaries first and ``pi_o`` last, detached
@@ -804,11 +826,11 @@ class MRF(OffPolicyAlgorithm):
         critic = self.critic if critic is None else critic
         with th.no_grad():
             if self.policy.discrete:
-                log_probs = self.actor(features) if outputs is None else outputs.log_probs  # [C, B, n]
-                q_target = critic.min_q(features)[-1]  # [B, n]
+                log_probs = self.actor(features.actor) if outputs is None else outputs.log_probs  # [C, B, n]
+                q_target = critic.min_q(features.critic)[-1]  # [B, n]
                 return q_target.gather(-1, log_probs.argmax(dim=-1).T).T  # [C, B]
-            mean = self.actor(features)[0] if outputs is None else outputs.mean  # [C, B, A]
-            return critic.target_min_q_at(features, th.tanh(mean))  # [C, B]
+            mean = self.actor(features.actor)[0] if outputs is None else outputs.mean  # [C, B, A]
+            return critic.target_min_q_at(features.critic, th.tanh(mean))  # [C, B]
 
     def _temperature_loss(self, expected_log_prob: th.Tensor) -> th.Tensor:
         """
@@ -861,11 +883,12 @@ class MRF(OffPolicyAlgorithm):
         for gradient_step in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
             ent_coef = self._ent_coefs()  # [C]
-            features = self.policy.features(data.observations)  # [B, F]
-            next_features = self.policy.features(data.next_observations)  # [B, F]
+            features = self.policy.features(data.observations)
+            with th.no_grad():
+                next_features = self.policy.features(data.next_observations, critic=self.critic_target)
 
-            # 1. Critics of every component.
-            critic_loss, diversity = self._critic_loss(data, features, next_features, ent_coef)
+            # 1. Critics of every component, and the critics' features extractor.
+            critic_loss, diversity = self._critic_loss(data, features.critic, next_features, ent_coef)
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
@@ -873,9 +896,11 @@ class MRF(OffPolicyAlgorithm):
             if diversity is not None:
                 losses["critic_diversity"].append(diversity.item())
 
-            # 2-4. Auxiliary policies, lambda calculator and target policy; the critics are constants.
+            # 2-4. Auxiliary policies (and their features extractor), lambda calculator and target policy; the
+            # critics are constants, their features too (the critic loss's backward has spent their graph).
+            features = features._replace(critic=features.critic.detach())
             self.critic.requires_grad_(False)
-            with self.critic.frozen_at(features):
+            with self.critic.frozen_at(features.critic):
                 soft_values, expected_log_prob, outputs = self._soft_state_values(features, self.critic, ent_coef)
                 policy_loss = self._auxiliary_policy_loss(soft_values)
                 losses["actor_loss"].append(policy_loss.item())
@@ -912,6 +937,8 @@ class MRF(OffPolicyAlgorithm):
             # 6. Target critics.
             if gradient_step % self.target_update_interval == 0:
                 polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+                # BatchNorm's running statistics are copied, as in SB3's SAC.
+                polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
 
         self._n_updates += gradient_steps
         ent_coefs = self._ent_coefs().cpu().numpy()
@@ -932,21 +959,25 @@ class MRF(OffPolicyAlgorithm):
         """
         obs_tensor, _ = self.policy.obs_to_tensor(observation)
         with th.no_grad():
-            features = self.policy.features(obs_tensor)
+            actor_features, critic_features = self.policy.features(obs_tensor)
             if self.n_auxiliary == 0:
-                return np.zeros((features.shape[0], 0), dtype=np.float32)
+                return np.zeros((critic_features.shape[0], 0), dtype=np.float32)
             if self.policy.discrete:
-                mode_weights = self.actor(features)[-1].exp()  # [B, n]
-                q_values = self.critic.min_q(features)  # [C, B, n]
+                mode_weights = self.actor(actor_features)[-1].exp()  # [B, n]
+                q_values = self.critic.min_q(critic_features)  # [C, B, n]
                 baseline = (mode_weights * q_values).sum(-1, keepdim=True) if self.fusion == "advantage" else None
-                confidences = (mode_weights * self._fuse(features, None, q_values, baseline).confidences).sum(-1)
+                fusion = self._fuse(critic_features, None, q_values, baseline)
+                confidences = (mode_weights * fusion.confidences).sum(-1)
             else:
-                mean, log_std = self.actor(features)  # [C, B, A]
+                mean, log_std = self.actor(actor_features)  # [C, B, A]
                 mode = th.tanh(mean[-1])  # [B, A]
                 baseline = (
-                    self._gaussian_baseline(features, mean[-1], log_std[-1]) if self.fusion == "advantage" else None
+                    self._gaussian_baseline(critic_features, mean[-1], log_std[-1])
+                    if self.fusion == "advantage"
+                    else None
                 )
-                confidences = self._fuse(features, mode, self.critic.min_q(features, mode), baseline).confidences
+                q_values = self.critic.min_q(critic_features, mode)  # [C, B]
+                confidences = self._fuse(critic_features, mode, q_values, baseline).confidences
         return confidences.T.cpu().numpy()
 
     def shaping_report(self, eval_env: GymEnv | None = None, n_eval_episodes: int = 5) -> ShapingReport:
@@ -982,7 +1013,16 @@ class MRF(OffPolicyAlgorithm):
         )
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "actor", "critic", "critic_target", "lambda_net", "fusion_stats"]
+        return [
+            *super()._excluded_save_params(),
+            "actor",
+            "critic",
+            "critic_target",
+            "lambda_net",
+            "fusion_stats",
+            "batch_norm_stats",
+            "batch_norm_stats_target",
+        ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts = ["policy", "actor.optimizer", "critic.optimizer"]

@@ -12,16 +12,30 @@ one output per action.
 
 import itertools
 import math
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor, get_actor_critic_arch
+from stable_baselines3.common.torch_layers import (
+    BaseFeaturesExtractor,
+    CombinedExtractor,
+    FlattenExtractor,
+    NatureCNN,
+    get_actor_critic_arch,
+)
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
+
+
+class Features(NamedTuple):
+    """One batch of observations as the policies ``[B, F_pi]`` and the critics ``[B, F_q]`` read it."""
+
+    actor: th.Tensor
+    critic: th.Tensor
+
 
 # As in SB3's SAC actor.
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
@@ -86,6 +100,8 @@ class ComponentCritics(nn.Module):
     :param activation_fn: activation between hidden layers
     :param shared_trunk: one state torso for all components and members, with a head for each
     :param head_dim: hidden size of each head, with ``shared_trunk``
+    :param features_extractor: the extractor whose features ``[B, F]`` these critics read (``MRFPolicy.features``),
+        kept here so that the critics' optimizer, train/eval mode, ``requires_grad_`` and Polyak update cover it
     """
 
     def __init__(
@@ -99,8 +115,10 @@ class ComponentCritics(nn.Module):
         activation_fn: type[nn.Module],
         shared_trunk: bool = False,
         head_dim: int = 32,
+        features_extractor: BaseFeaturesExtractor | None = None,
     ):
         super().__init__()
+        self.features_extractor = features_extractor
         self.n_components, self.n_critics, self.shared_trunk = n_components, n_critics, shared_trunk
         n_members = n_components * n_critics
         self._frozen_states: tuple[th.Tensor, th.Tensor] | None = None  # see `frozen_at`
@@ -216,6 +234,8 @@ class ComponentPolicyNetworks(nn.Module):
     :param n_components: ``C = m + 1``
     :param activation_fn: activation between hidden layers
     :param shared_trunk: one torso for all components, with a head per component
+    :param features_extractor: the extractor whose features ``[B, F]`` these policies read (``MRFPolicy.features``),
+        kept here so that the policies' optimizer and train/eval mode cover it
     """
 
     def __init__(
@@ -226,8 +246,10 @@ class ComponentPolicyNetworks(nn.Module):
         n_components: int,
         activation_fn: type[nn.Module],
         shared_trunk: bool = False,
+        features_extractor: BaseFeaturesExtractor | None = None,
     ):
         super().__init__()
+        self.features_extractor = features_extractor
         self.n_components = n_components
         if shared_trunk:
             self.trunk = batched_mlp(features_dim, None, net_arch, 1, activation_fn)
@@ -252,6 +274,7 @@ class ComponentActors(ComponentPolicyNetworks):
     :param n_components: ``C = m + 1``
     :param activation_fn: activation between hidden layers
     :param shared_trunk: one torso for all components' policies, with a head per component
+    :param features_extractor: the extractor whose features these policies read
     """
 
     def __init__(
@@ -262,8 +285,11 @@ class ComponentActors(ComponentPolicyNetworks):
         n_components: int,
         activation_fn: type[nn.Module],
         shared_trunk: bool = False,
+        features_extractor: BaseFeaturesExtractor | None = None,
     ):
-        super().__init__(features_dim, 2 * action_dim, net_arch, n_components, activation_fn, shared_trunk)
+        super().__init__(
+            features_dim, 2 * action_dim, net_arch, n_components, activation_fn, shared_trunk, features_extractor
+        )
         self.action_dim = action_dim
 
     def forward(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
@@ -285,6 +311,7 @@ class ComponentCategoricalActors(ComponentPolicyNetworks):
     :param n_components: ``C = m + 1``
     :param activation_fn: activation between hidden layers
     :param shared_trunk: one torso for all components' policies, with a head per component
+    :param features_extractor: the extractor whose features these policies read
     """
 
     def forward(self, features: th.Tensor) -> th.Tensor:
@@ -351,7 +378,7 @@ class MRFPolicy(BasePolicy):
 
     The environment is acted in with the target policy ``pi_o`` (the last component).
 
-    :param observation_space: observation space (Box, Discrete, MultiDiscrete or MultiBinary)
+    :param observation_space: observation space (Box, images included, Discrete, MultiDiscrete, MultiBinary or Dict)
     :param action_space: action space (Box or Discrete)
     :param lr_schedule: learning rate schedule, shared by every optimizer
     :param n_auxiliary: ``m``, the number of auxiliary components (0 is SAC)
@@ -364,6 +391,8 @@ class MRFPolicy(BasePolicy):
         instead of one network per component: cheaper, less independent
     :param share_actor_trunk: the policies' hidden layers are one torso shared by all components, with a
         linear head per component; the torso then learns from every policy's loss, ``pi_o``'s included
+    :param share_features_extractor: one features extractor for the policies and the critics, trained by the
+        critic loss alone, instead of one each (docs/mrf.md, "Feature extractors")
     :param features_extractor_class: features extractor; its output must be flat
     :param features_extractor_kwargs: keyword arguments of the features extractor
     :param normalize_images: whether to divide image observations by 255
@@ -383,6 +412,7 @@ class MRFPolicy(BasePolicy):
         n_critics: int = 2,
         share_critic_trunk: bool = False,
         share_actor_trunk: bool = False,
+        share_features_extractor: bool = False,
         features_extractor_class: type[BaseFeaturesExtractor] = FlattenExtractor,
         features_extractor_kwargs: dict[str, Any] | None = None,
         normalize_images: bool = True,
@@ -417,24 +447,31 @@ class MRFPolicy(BasePolicy):
         # The component whose policy `predict` acts with: the target policy, but within `acting_as`.
         self.acting_component: int | th.Tensor = -1
 
-        self.features_extractor = self.make_features_extractor()
-        features_dim = self.features_extractor.features_dim
+        self.share_features_extractor = share_features_extractor
+        # One extractor for every component's policy and one for every critic (docs/mrf.md, "Feature extractors").
+        actor_extractor = self.make_features_extractor()
+        critic_extractor = actor_extractor if share_features_extractor else self.make_features_extractor()
         self.discrete = isinstance(action_space, spaces.Discrete)
         # Box critics and lambda calculators read the action; Discrete ones output a value per action.
         if self.discrete:
             action_dim, n_outputs = 0, int(action_space.n)
-            self.actor = ComponentCategoricalActors(
-                features_dim, n_outputs, actor_arch, self.n_components, activation_fn, share_actor_trunk
-            )
+            actor_class: type[ComponentPolicyNetworks] = ComponentCategoricalActors
         else:
             action_dim, n_outputs = int(action_space.shape[0]), 1
-            self.actor = ComponentActors(
-                features_dim, action_dim, actor_arch, self.n_components, activation_fn, share_actor_trunk
-            )
+            actor_class = ComponentActors
+        self.actor = actor_class(
+            actor_extractor.features_dim,
+            n_outputs if self.discrete else action_dim,
+            actor_arch,
+            self.n_components,
+            activation_fn,
+            share_actor_trunk,
+            features_extractor=actor_extractor,
+        )
 
-        def make_critics() -> ComponentCritics:
+        def make_critics(features_extractor: BaseFeaturesExtractor) -> ComponentCritics:
             return ComponentCritics(
-                features_dim,
+                features_extractor.features_dim,
                 action_dim,
                 n_outputs,
                 critic_arch,
@@ -442,27 +479,40 @@ class MRFPolicy(BasePolicy):
                 n_critics,
                 activation_fn,
                 shared_trunk=share_critic_trunk,
+                features_extractor=features_extractor,
             )
 
-        self.critic = make_critics()
-        self.critic_target = make_critics()
+        self.critic = make_critics(critic_extractor)
+        # The target critics never share an extractor: theirs follows the critics' by Polyak averaging.
+        self.critic_target = make_critics(self.make_features_extractor())
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
+        # Always in eval mode, as SB3's: BatchNorm uses the statistics copied from the critics, Dropout is off.
+        self.critic_target.train(False)
+        # The lambda calculator reads the critics' features, as a constant: it weighs the critics' values.
         self.lambda_net = (
-            LambdaCalculator(features_dim, action_dim, n_outputs, n_auxiliary, self.lambda_net_arch, activation_fn)
+            LambdaCalculator(
+                critic_extractor.features_dim, action_dim, n_outputs, n_auxiliary, self.lambda_net_arch, activation_fn
+            )
             if n_auxiliary > 1
             else None
         )
         # Running scale of each component's |advantage|, for the advantage fusion; NaN until first set.
         self.register_buffer("advantage_scale", th.full((self.n_components,), float("nan")))
 
-        def make_optimizer(module: nn.Module) -> th.optim.Optimizer:
-            return self.optimizer_class(module.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+        def make_optimizer(parameters: Iterable[nn.Parameter]) -> th.optim.Optimizer:
+            return self.optimizer_class(parameters, lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
 
-        self.actor.optimizer = make_optimizer(self.actor)
-        self.critic.optimizer = make_optimizer(self.critic)
+        # A shared extractor learns from the critic loss alone: the policies read its features detached.
+        actor_parameters = [
+            parameter
+            for name, parameter in self.actor.named_parameters()
+            if not (share_features_extractor and name.startswith("features_extractor."))
+        ]
+        self.actor.optimizer = make_optimizer(actor_parameters)
+        self.critic.optimizer = make_optimizer(self.critic.parameters())
         if self.lambda_net is not None:
-            self.lambda_net.optimizer = make_optimizer(self.lambda_net)
+            self.lambda_net.optimizer = make_optimizer(self.lambda_net.parameters())
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -475,6 +525,7 @@ class MRFPolicy(BasePolicy):
                 n_critics=self.n_critics,
                 share_critic_trunk=self.share_critic_trunk,
                 share_actor_trunk=self.share_actor_trunk,
+                share_features_extractor=self.share_features_extractor,
                 lr_schedule=self._dummy_schedule,  # not needed to load the policy alone
                 optimizer_class=self.optimizer_class,
                 optimizer_kwargs=self.optimizer_kwargs,
@@ -484,9 +535,22 @@ class MRFPolicy(BasePolicy):
         )
         return data
 
-    def features(self, obs: PyTorchObs) -> th.Tensor:
-        """The flattened, preprocessed observation ``[B, F]`` that every network reads."""
-        return self.extract_features(obs, self.features_extractor)
+    def features(self, obs: PyTorchObs, critic: ComponentCritics | None = None) -> Features:
+        """
+        The observation as every network reads it: through the policies' extractor and the critics'.
+
+        :param critic: whose extractor gives the critics' features: ``self.critic`` (default) or ``self.critic_target``
+        """
+        critic = self.critic if critic is None else critic
+        critic_features = self.extract_features(obs, critic.features_extractor)  # [B, F_q]
+        if self.share_features_extractor and critic is self.critic:
+            return Features(critic_features.detach(), critic_features)
+        return Features(self.actor_features(obs), critic_features)
+
+    def actor_features(self, obs: PyTorchObs) -> th.Tensor:
+        """The policies' features ``[B, F_pi]``; detached when the extractor is shared, which the critic loss trains."""
+        features = self.extract_features(obs, self.actor.features_extractor)
+        return features.detach() if self.share_features_extractor else features
 
     def component_action(
         self, obs: PyTorchObs, component: int | th.Tensor = -1, deterministic: bool = False
@@ -496,7 +560,7 @@ class MRFPolicy(BasePolicy):
 
         :param component: one component for the whole batch, or one per sample ``[B]`` (scheduled behaviour)
         """
-        outputs = self.actor(self.features(obs))  # Box: mean and log std [C, B, A]; Discrete: [C, B, n_actions]
+        outputs = self.actor(self.actor_features(obs))  # Box: mean and log std [C, B, A]; Discrete: [C, B, n_actions]
         # Indexes the component axis: all of it at one component, or sample b at component[b].
         index = (
             (component, th.arange(len(component), device=component.device)) if th.is_tensor(component) else component
@@ -530,11 +594,28 @@ class MRFPolicy(BasePolicy):
         return self.component_action(observation, self.acting_component, deterministic=deterministic)
 
     def set_training_mode(self, mode: bool) -> None:
+        """Train or eval mode of every network and its extractor; the target critics stay in eval mode."""
         self.actor.train(mode)
         self.critic.train(mode)
         if self.lambda_net is not None:
             self.lambda_net.train(mode)
         self.training = mode
+
+
+class CnnPolicy(MRFPolicy):
+    """``MRFPolicy`` over image observations, through SB3's ``NatureCNN`` (images of at least 36x36)."""
+
+    def __init__(self, *args: Any, features_extractor_class: type[BaseFeaturesExtractor] = NatureCNN, **kwargs: Any):
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+
+
+class MultiInputPolicy(MRFPolicy):
+    """``MRFPolicy`` over Dict observations, through SB3's ``CombinedExtractor`` (a NatureCNN per image key)."""
+
+    def __init__(
+        self, *args: Any, features_extractor_class: type[BaseFeaturesExtractor] = CombinedExtractor, **kwargs: Any
+    ):
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
 
 
 MlpPolicy = MRFPolicy
