@@ -204,6 +204,19 @@ def test_predict_single_and_batched_is_repeatable_and_keeps_batchnorm_statistics
         assert stats, "the BatchNorm extractor has running statistics"
 
 
+def test_lambda_weights_and_the_report_right_after_learn_are_repeatable_and_keep_batchnorm_statistics(trained):
+    case, model = trained
+    observations = observation_batch(case)
+    model.policy.set_training_mode(True)  # as `learn` leaves it, after its last gradient step
+    stats = running_stats(model)
+    weights = model.lambda_weights(observations)
+    np.testing.assert_array_equal(model.lambda_weights(observations), weights)
+    model.policy.set_training_mode(True)
+    model.shaping_report()
+    for name, value in running_stats(model).items():
+        th.testing.assert_close(value, stats[name], rtol=0, atol=0, msg=f"changed {name}")
+
+
 def test_save_load_keeps_predictions_and_set_env_learns_on(trained, tmp_path):
     case, model = trained
     observations = observation_batch(case)

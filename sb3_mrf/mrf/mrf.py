@@ -957,6 +957,7 @@ class MRF(OffPolicyAlgorithm):
         :param observation: one observation or a batch of them
         :return: ``[batch, m]``, each row non-negative and summing to 1 (``[batch, 0]`` when ``m = 0``)
         """
+        self.policy.set_training_mode(False)  # as `predict`: BatchNorm and Dropout of the extractors in eval mode
         obs_tensor, _ = self.policy.obs_to_tensor(observation)
         with th.no_grad():
             actor_features, critic_features = self.policy.features(obs_tensor)

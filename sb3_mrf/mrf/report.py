@@ -87,6 +87,7 @@ def verdict(preferred: float, guide_share: float, similarity: float) -> str:
 def preferred_shares(model: "MRF", n_states: int = REPORT_STATES) -> np.ndarray:
     """The share of replay states where ``Q_o`` prefers each auxiliary's action to ``pi_o``'s ``[m]``."""
     data = model.replay_buffer.sample(min(n_states, model.replay_buffer.size()), env=model._vec_normalize_env)
+    model.policy.set_training_mode(False)  # as `predict`: BatchNorm and Dropout of the extractors in eval mode
     with th.no_grad():
         ratings = model.rate_component_actions(model.policy.features(data.observations))  # [C, B]
     return critic_guidance(ratings, model.guide_coef, model.guide_margin).preferred.mean(dim=1).cpu().numpy()
