@@ -248,6 +248,38 @@ def test_component_action_is_what_predict_does_acting_as_that_component(trained)
         np.testing.assert_array_equal(actions, expected)
 
 
+def test_the_documented_network_calls_give_every_component_on_the_leading_axis(trained):
+    # docs/mrf.md, "model.actor and model.critic"
+    case, model = trained
+    obs_tensor, _ = model.policy.obs_to_tensor(observation_batch(case))
+    n_components, n_critics = model.policy.n_components, model.policy.n_critics
+    with th.no_grad():
+        outputs = model.actor(model.policy.actor_features(obs_tensor))
+        critic_features = model.policy.features(obs_tensor).critic
+        if model.policy.discrete:
+            assert outputs.shape == (n_components, 8, model.action_space.n)
+            assert model.critic(critic_features).shape == (n_components, n_critics, 8, model.action_space.n)
+        else:
+            mean, log_std = outputs
+            assert mean.shape == log_std.shape == (n_components, 8, *model.action_space.shape)
+            actions = th.tanh(mean[-1])  # [B, A]
+            assert model.critic(critic_features, actions).shape == (n_components, n_critics, 8)
+            assert model.critic.min_q(critic_features, actions).shape == (n_components, 8)
+
+
+def test_save_load_keeps_a_shared_extractor_shared(tmp_path):
+    model = make_model("custom_cnn", share_features_extractor=True)
+    model.learn(TINY["learning_starts"] + 8)
+    observations = observation_batch("custom_cnn")
+    expected, _ = model.predict(observations, deterministic=True)
+    model.save(tmp_path / "model")
+
+    loaded = MRF.load(tmp_path / "model", env=make_image_walk())
+    assert loaded.actor.features_extractor is loaded.critic.features_extractor
+    np.testing.assert_array_equal(loaded.predict(observations, deterministic=True)[0], expected)
+    loaded.learn(8, reset_num_timesteps=False)
+
+
 def test_dict_buffer_keeps_each_transitions_shaping_rewards_with_several_envs():
     observation_space = spaces.Dict({"step": spaces.Box(-np.inf, np.inf, (1,), np.float32)})
     buffer = MultiRewardDictReplayBuffer(50, observation_space, spaces.Discrete(2), device="cpu", n_envs=3, n_shaping=1)
