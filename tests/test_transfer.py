@@ -13,6 +13,7 @@ from hypothesis.extra.numpy import arrays
 
 from sb3_mrf import MRF, ShapingRewardWrapper
 from sb3_mrf.mrf.mrf import GaussianOutputs
+from sb3_mrf.mrf.policies import Features
 from sb3_mrf.mrf.transfer import BehaviourSchedule, critic_guidance, guided_distillation_loss
 
 TINY = dict(policy_kwargs=dict(net_arch=[32]), learning_starts=20, batch_size=32, buffer_size=2_000)
@@ -107,7 +108,7 @@ def test_the_guide_is_never_the_auxiliary_whose_action_q_o_rates_lowest(modes, b
     model.critic = HandBuiltCritic()
     mean = th.atanh(th.as_tensor(modes))  # [C, B, A]: pi_c's mode at states b is modes[c, b]
     outputs = GaussianOutputs(mean, th.zeros_like(mean), mean[-1], mean[-1])
-    ratings = model.rate_component_actions(th.zeros(3, 3), outputs)  # [C, B]
+    ratings = model.rate_component_actions(Features(th.zeros(3, 3), th.zeros(3, 3)), outputs)  # [C, B]
     expected = -((th.as_tensor(modes)[..., 0] - best) ** 2)
     gaps = (expected[:-1].unsqueeze(0) - expected[:-1].unsqueeze(1)).abs() + th.eye(3).unsqueeze(-1)
     assume(bool(gaps.min() > 1e-3))  # a unique best and worst auxiliary at every state
@@ -312,7 +313,8 @@ def test_best_bootstrap_is_the_max_of_pi_os_soft_value_and_q_o_at_the_auxiliary_
     mean = th.atanh(modes).unsqueeze(-1)  # [C, B, 1]
     outputs = GaussianOutputs(mean, th.zeros_like(mean), mean[-1], mean[-1])
     model.critic_target = HandBuiltCritic()
-    bootstrap = model._best_policy_bootstrap(th.zeros(2, 3), outputs, target_soft_value=th.tensor([0.1, -0.1]))
+    features = Features(th.zeros(2, 3), th.zeros(2, 3))
+    bootstrap = model._best_policy_bootstrap(features, outputs, target_soft_value=th.tensor([0.1, -0.1]))
     th.testing.assert_close(bootstrap, th.tensor([0.5, -0.1]))
 
 
