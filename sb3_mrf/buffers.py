@@ -7,7 +7,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -216,31 +216,54 @@ class MultiRewardReplayBuffer(ReplayBuffer):
             next_obs = self.next_observations[batch_inds, env_indices, :]
         # Only terminations stop the bootstrap: time-limit truncations bootstrap, as in SB3.
         dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
-        rewards = self.rewards[batch_inds, env_indices].reshape(-1, 1)  # [batch, 1]
-        normalized_rewards = self._normalize_reward(rewards, env)  # [batch, 1]
         data = (
             self._normalize_obs(self.observations[batch_inds, env_indices, :], env),
             self.actions[batch_inds, env_indices, :],
             self._normalize_obs(next_obs, env),
             dones.reshape(-1, 1),
-            normalized_rewards,
-            self._normalize_shaping(rewards, self.shaping_rewards[batch_inds, env_indices, :], normalized_rewards, env),
+            self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env),
         )
-        return MultiRewardReplayBufferSamples(*tuple(map(self.to_torch, data)))
+        return MultiRewardReplayBufferSamples(
+            *tuple(map(self.to_torch, data)), self._sample_shaping_rewards(batch_inds, env_indices, env)
+        )
 
-    def _normalize_shaping(
-        self, rewards: np.ndarray, shaping_rewards: np.ndarray, normalized_rewards: np.ndarray, env: VecNormalize | None
-    ) -> np.ndarray:
+    def _sample_shaping_rewards(
+        self, batch_inds: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None
+    ) -> th.Tensor:
         """
-        The sample's shaping rewards ``[batch, n]``: raw, or under ``VecNormalize(norm_reward=True)`` the difference
-        between each component's normalised reward ``r_o + f_i`` and the normalised ``r_o``.
+        The shaping rewards of the sampled rows ``[batch, n]``: raw, or under ``VecNormalize(norm_reward=True)`` the
+        difference between each component's normalised reward ``r_o + f_i`` and the normalised ``r_o``.
         """
+        shaping_rewards = self.shaping_rewards[batch_inds, env_indices, :]  # [batch, n]
         if env is None or not env.norm_reward:
-            return shaping_rewards
+            return self.to_torch(shaping_rewards)
         if self.component_returns is None:
             raise ValueError(
                 "This buffer has no component statistics to normalise r_o + f_i with: call "
                 "buffer.normalize_components_with(vec_normalize, shaping_names) first (MRF.learn does)."
             )
+        rewards = self.rewards[batch_inds, env_indices].reshape(-1, 1)  # [batch, 1]
         component_rewards = self.component_returns.normalize(rewards + shaping_rewards)  # [batch, n]
-        return (component_rewards - normalized_rewards).astype(np.float32)
+        return self.to_torch((component_rewards - self._normalize_reward(rewards, env)).astype(np.float32))
+
+
+class MultiRewardDictReplayBuffer(MultiRewardReplayBuffer, DictReplayBuffer):
+    """
+    SB3's ``DictReplayBuffer`` that also stores the ``n`` shaping rewards of every transition, for Dict observations.
+
+    Storage and ``add`` are ``DictReplayBuffer``'s and ``MultiRewardReplayBuffer``'s; sampling is
+    ``DictReplayBuffer``'s, plus the shaping rewards of the same rows. ``optimize_memory_usage`` is not supported,
+    as in SB3.
+    """
+
+    def _get_samples(  # type: ignore[override]
+        self, batch_inds: np.ndarray, env: VecNormalize | None = None
+    ) -> MultiRewardReplayBufferSamples:
+        # The parent's first and only draw is the env index of each row: replay it to read the same rows' shaping.
+        # tests/test_extractors.py checks that shaping rewards still match their transitions with several envs.
+        random_state = np.random.get_state()
+        samples = DictReplayBuffer._get_samples(self, batch_inds, env)
+        np.random.set_state(random_state)
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        shaping_rewards = self._sample_shaping_rewards(batch_inds, env_indices, env)
+        return MultiRewardReplayBufferSamples(**samples._asdict(), shaping_rewards=shaping_rewards)

@@ -117,14 +117,15 @@ def test_discrete_critic_targets_are_r_o_plus_each_components_shaping_and_its_ow
     ent_coef = set_temperatures(model, [0.5, 1.0, 2.0, 0.3, 0.7])
     move_target_critics(model)
     data = hand_built_batch(model)
-    features, next_features = model.policy.features(data.observations), model.policy.features(data.next_observations)
-    loss, diversity = model._critic_loss(data, features, next_features, ent_coef)
+    features = model.policy.features(data.observations)
+    next_features = model.policy.features(data.next_observations, critic=model.critic_target)
+    loss, diversity = model._critic_loss(data, features.critic, next_features, ent_coef)
     assert diversity is None
 
     with th.no_grad():
-        next_log_probs = model.actor(next_features)  # [C, B, n]
-        next_q = model.critic_target(next_features).min(dim=1).values  # [C, B, n]
-        current_q = model.critic(features)  # [C, K, B, n]
+        next_log_probs = model.actor(next_features.actor)  # [C, B, n]
+        next_q = model.critic_target(next_features.critic).min(dim=1).values  # [C, B, n]
+        current_q = model.critic(features.critic)  # [C, K, B, n]
     expected = 0.0
     for c, shaping in enumerate(shaping_of(model, data)):
         probs = next_log_probs[c].exp()
@@ -141,16 +142,17 @@ def test_box_critic_targets_are_r_o_plus_each_components_shaping_and_its_own_sof
     ent_coef = set_temperatures(model, [0.5, 2.0, 0.3, 0.7])
     move_target_critics(model)
     data = hand_built_batch(model)
-    features, next_features = model.policy.features(data.observations), model.policy.features(data.next_observations)
-    loss, _ = model._critic_loss(data, features, next_features, ent_coef)
+    features = model.policy.features(data.observations)
+    next_features = model.policy.features(data.next_observations, critic=model.critic_target)
+    loss, _ = model._critic_loss(data, features.critic, next_features, ent_coef)
 
     with th.no_grad():
-        next_mean, next_log_std = model.actor(next_features)  # [C, B, A]
-        current_q = model.critic(features, data.actions)  # [C, K, B]
+        next_mean, next_log_std = model.actor(next_features.actor)  # [C, B, A]
+        current_q = model.critic(features.critic, data.actions)  # [C, K, B]
         expected = 0.0
         for c, shaping in enumerate(shaping_of(model, data)):
             next_action, next_log_prob, _ = squashed_sample(next_mean[c], next_log_std[c])  # a' ~ pi_c(.|s')
-            next_q = model.critic_target(next_features, next_action).min(dim=1).values[c]  # [B]
+            next_q = model.critic_target(next_features.critic, next_action).min(dim=1).values[c]  # [B]
             target = (
                 data.rewards[:, 0]
                 + shaping
@@ -168,7 +170,9 @@ def test_the_edac_term_enters_the_critic_loss_scaled_by_its_coefficient():
         model = make_model(env, critic_diversity_coef=coefficient, policy_kwargs=dict(n_critics=3))
         features = model.policy.features(data.observations)
         th.manual_seed(0)  # the bootstrap's samples
-        loss, diversity = model._critic_loss(data, features, model.policy.features(data.next_observations), th.ones(3))
+        loss, diversity = model._critic_loss(
+            data, features.critic, model.policy.features(data.next_observations, critic=model.critic_target), th.ones(3)
+        )
         return loss.item(), None if diversity is None else diversity.item()
 
     plain, _ = critic_loss(0.0)
@@ -189,7 +193,7 @@ def test_discrete_auxiliary_policy_loss_is_sac_per_auxiliary_and_leaves_pi_o_out
     loss = model._auxiliary_policy_loss(soft_values)
 
     with th.no_grad():
-        log_probs, q_values = model.actor(features), model.critic(features).min(dim=1).values  # [C, B, n]
+        log_probs, q_values = model.actor(features.actor), model.critic(features.critic).min(dim=1).values  # [C, B, n]
     # E_s E_{a ~ pi_i}[alpha_i log pi_i(a|s) - min_k Q_i(s, a)], exact over a, for the auxiliaries only
     expected = sum(
         (log_probs[i].exp() * (ent_coef[i] * log_probs[i] - q_values[i])).sum(dim=-1).mean()
@@ -205,11 +209,11 @@ def test_box_auxiliary_policy_loss_is_sac_per_auxiliary(fixed_noise):
     loss = model._auxiliary_policy_loss(model._soft_state_values(features, model.critic, ent_coef)[0])
 
     with th.no_grad():
-        mean, log_std = model.actor(features)  # [C, B, A]
+        mean, log_std = model.actor(features.actor)  # [C, B, A]
         expected = 0.0
         for i in range(model.n_auxiliary):
             action, log_prob, _ = squashed_sample(mean[i], log_std[i])  # a ~ pi_i(.|s), reparameterised
-            q_value = model.critic(features, action).min(dim=1).values[i]
+            q_value = model.critic(features.critic, action).min(dim=1).values[i]
             expected += (ent_coef[i] * log_prob - q_value).mean()
     assert loss.item() == pytest.approx(float(expected), rel=1e-5)
 
@@ -241,10 +245,10 @@ def test_each_temperature_follows_sacs_rule_on_its_own_policys_log_probabilities
 
     with th.no_grad():
         if model.policy.discrete:
-            log_probs = model.actor(features)  # [C, B, n]
+            log_probs = model.actor(features.actor)  # [C, B, n]
             own_log_prob = (log_probs.exp() * log_probs).sum(dim=-1)  # E_{a ~ pi_c} log pi_c(a|s) [C, B]
         else:
-            mean, log_std = model.actor(features)
+            mean, log_std = model.actor(features.actor)
             own_log_prob = th.stack([squashed_sample(mean[c], log_std[c])[1] for c in range(len(mean))])  # [C, B]
     # d/d log alpha_c of -log alpha_c (log pi_c(a|s) + H_target), a ~ pi_c
     expected_grad = -(own_log_prob + target_entropy).mean(dim=1).float()  # [C]
@@ -275,13 +279,13 @@ def test_discrete_distillation_bound_by_hand_divides_every_q_i_by_alpha_o(kl_coe
     # alpha_o differs from every auxiliary temperature, so dividing by any alpha_i would change the bound
     ent_coef = set_temperatures(model, [0.5, 1.0, 2.0, 0.3])
     features = model.policy.features(hand_built_batch(model).observations)
-    log_probs = model.actor(features)  # [C, B, n]
+    log_probs = model.actor(features.actor)  # [C, B, n]
     bound, _, _, diagnostics = model._target_policy_loss(features, CategoricalOutputs(log_probs), ent_coef)
 
     with th.no_grad():
-        log_pi = model.actor(features).double().numpy()  # [C, B, n]
-        q_values = model.critic(features).min(dim=1).values.double().numpy()  # [C, B, n]
-        z = model.lambda_net(features).double().numpy()  # [m - 1, B, n]
+        log_pi = model.actor(features.actor).double().numpy()  # [C, B, n]
+        q_values = model.critic(features.critic).min(dim=1).values.double().numpy()  # [C, B, n]
+        z = model.lambda_net(features.critic).double().numpy()  # [m - 1, B, n]
 
     def expected_bound(alpha: float) -> tuple[float, np.ndarray]:
         per_state, mode_lambdas = [], []
@@ -313,13 +317,13 @@ def test_box_distillation_bound_with_one_auxiliary_is_sacs_objective_on_q_o_at_a
     bound, _, _, diagnostics = model._target_policy_loss(features, outputs, ent_coef)
 
     with th.no_grad():
-        mean, log_std = model.actor(features)  # [C, B, A]
+        mean, log_std = model.actor(features.actor)  # [C, B, A]
         action, _, pre_tanh = squashed_sample(mean[-1], log_std[-1])  # a ~ pi_o(.|s)
         aux = th.distributions.Normal(mean[0].double(), log_std[0].double().exp())
         target = th.distributions.Normal(mean[-1].double(), log_std[-1].double().exp())
         kl = th.distributions.kl_divergence(target, aux).sum(dim=-1)  # the tanh cancels in a KL
         aux_log_prob = (aux.log_prob(pre_tanh) - th.log(1 - th.tanh(pre_tanh) ** 2)).sum(dim=-1)
-        target_q = model.critic(features, action).min(dim=1).values[-1]
+        target_q = model.critic(features.critic, action).min(dim=1).values[-1]
     expected = (kl + aux_log_prob - target_q / ent_coef[-1]).mean()
     assert bound.item() == pytest.approx(expected.item(), rel=1e-5)
     np.testing.assert_allclose(diagnostics["lambda"].numpy(), [1.0])

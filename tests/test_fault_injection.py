@@ -49,9 +49,9 @@ def fusion_on_buffer(model: MRF, size: int = 64) -> tuple[th.Tensor, th.Tensor, 
     data = model.replay_buffer.sample(size, env=model.get_vec_normalize_env())
     with th.no_grad():
         features = model.policy.features(data.observations)
-        mode = th.tanh(model.actor(features)[0][-1])
-        values = model.critic.min_q(features, mode)  # [C, B]
-        fusion = model._fuse(features, mode, values, None)
+        mode = th.tanh(model.actor(features.actor)[0][-1])
+        values = model.critic.min_q(features.critic, mode)  # [C, B]
+        fusion = model._fuse(features.critic, mode, values, None)
     return fusion.confidences, fusion.scaled_values, values[-1]
 
 

@@ -212,7 +212,8 @@ def test_target_critics_update_every_target_update_interval_gradient_steps(monke
     model.train = trained = CountingCalls(model.train)
     model.learn(50)
     assert trained.calls == 10
-    assert polyak.calls == 2 * trained.calls  # at gradient steps 0 and 3 of each call's 6
+    # At gradient steps 0 and 3 of each call's 6, the weights and then (as in SAC) the BatchNorm statistics.
+    assert polyak.calls == 2 * 2 * trained.calls
 
 
 def test_the_memory_efficient_buffer_keeps_shaping_rewards_beside_their_next_observations():

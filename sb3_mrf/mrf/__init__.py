@@ -1,4 +1,4 @@
 from sb3_mrf.mrf.mrf import MRF, NonFiniteTrainingError
-from sb3_mrf.mrf.policies import MlpPolicy, MRFPolicy
+from sb3_mrf.mrf.policies import CnnPolicy, MlpPolicy, MRFPolicy, MultiInputPolicy
 
-__all__ = ["MRF", "MRFPolicy", "MlpPolicy", "NonFiniteTrainingError"]
+__all__ = ["MRF", "CnnPolicy", "MRFPolicy", "MlpPolicy", "MultiInputPolicy", "NonFiniteTrainingError"]
