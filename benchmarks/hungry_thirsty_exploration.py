@@ -24,9 +24,9 @@ from stable_baselines3 import DQN
 
 import sb3_mrf  # noqa: F401  (registers HungryThirsty-v0)
 from sb3_mrf import MRF
-from sb3_mrf.benchmark import EmptyShapingWrapper, read_zoo_entry
+from sb3_mrf.benchmark.methods import read_zoo_entry
 from sb3_mrf.envs.hungry_thirsty import SIZE
-from sb3_mrf.wrappers import SummedShapingWrapper
+from sb3_mrf.wrappers import EmptyShapingWrapper, SummedShapingWrapper
 from sb3_mrf.zoo import config_path
 
 ENV_ID = "HungryThirsty-v0"

@@ -1,18 +1,27 @@
-"""Callbacks that log what MRF's fusion does: lambda, gradient similarity, temperatures and returns."""
+"""Callbacks that log what MRF's fusion does: lambda, gradient similarity, temperatures and returns.
 
+``BenchmarkDiagnosticsCallback`` and ``DenseReturnCallback`` are the recorders that the benchmark's zoo runs
+(``python -m sb3_mrf.benchmark``) name in ``--hyperparams``: they write npz files, as the zoo's ``EvalCallback``
+writes ``evaluations.npz``.
+"""
+
+import os
 from collections import deque
 from collections.abc import Callable
+from dataclasses import fields
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import is_wrapped
+from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_mrf.buffers import shaping_rewards_from_infos
-from sb3_mrf.mrf.report import evaluate_components
+from sb3_mrf.mrf.report import ShapingTermReport, evaluate_components
+from sb3_mrf.wrappers import SummedShapingWrapper
 
 
 def registered_eval_env(
@@ -142,3 +151,121 @@ class LambdaLoggerCallback(BaseCallback):
             if eval_env is not None:
                 self.model.component_returns = evaluate_components(self.model, eval_env, self.n_eval_episodes)
         print(self.model.shaping_report())
+
+
+class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
+    """
+    ``LambdaLoggerCallback`` with its own ``r_o`` eval env, writing what it logs to ``log_path`` (npz).
+
+    The zoo builds callbacks from yml kwargs, which cannot hold an env: this callback makes its eval env
+    from the training env's spec, without the yml's wrappers, so its reward is the registered env's,
+    ``r_o``, and seeds it with the model's seed, as the zoo seeds its own eval env. Saved arrays:
+    ``train_timesteps``, ``lambda`` ``[T, n_aux]``, ``similarity`` ``[T, n_aux]``, ``eval_timesteps``,
+    ``eval_returns`` ``[E, n_components]``, the names, and the final shaping report's columns as
+    ``report_<column>`` ``[n_aux]`` (``MRF.shaping_report``).
+
+    :param log_path: the npz file to write at the end of training
+    :param record_freq: record lambda and similarity every ``record_freq`` steps
+    :param eval_freq: evaluate every component every ``eval_freq`` steps
+    :param n_eval_episodes: episodes per component and evaluation
+    """
+
+    def __init__(
+        self, log_path: str, record_freq: int = 50, eval_freq: int = 1000, n_eval_episodes: int = 2, verbose: int = 0
+    ):
+        super().__init__(eval_env=None, eval_freq=eval_freq, n_eval_episodes=n_eval_episodes, verbose=verbose)
+        self.log_path = log_path
+        self.record_freq = record_freq
+        self._train_rows: list[tuple[int, list[float], list[float]]] = []
+        self._eval_rows: list[tuple[int, list[float]]] = []
+        self._last_record = -record_freq
+        self._saved = False
+
+    def _init_callback(self) -> None:
+        self.eval_env = registered_eval_env(self.training_env, self.model.seed)
+        super()._init_callback()
+
+    def _on_rollout_start(self) -> None:
+        super()._on_rollout_start()
+        stats = self.model.fusion_stats
+        if "lambda" in stats and self.num_timesteps - self._last_record >= self.record_freq:
+            self._last_record = self.num_timesteps
+            similarity = stats.get("similarity", np.full(len(stats["lambda"]), np.nan))
+            self._train_rows.append(
+                (self.num_timesteps, [float(v) for v in stats["lambda"]], [float(v) for v in similarity])
+            )
+
+    def evaluate_components(self) -> dict[str, float]:
+        result = super().evaluate_components()
+        self._eval_rows.append((self.num_timesteps, [result[name] for name in self.model.component_names]))
+        return result
+
+    def _on_training_end(self) -> None:
+        # The zoo calls on_training_end once more after learn() (to close its progress bar)
+        if self._saved:
+            return
+        self._saved = True
+        self.evaluate_components()
+        n_aux, n_rows = len(self.model.auxiliary_names), len(self._train_rows)
+        report_rows = self.model.shaping_report().rows
+        report = {
+            f"report_{name}": np.array([getattr(row, name) for row in report_rows])
+            for name in (report_field.name for report_field in fields(ShapingTermReport))
+            if name != "name"
+        }
+        os.makedirs(os.path.dirname(self.log_path) or ".", exist_ok=True)
+        np.savez(
+            self.log_path,
+            train_timesteps=np.array([row[0] for row in self._train_rows], dtype=np.int64),
+            lambda_=np.array([row[1] for row in self._train_rows], dtype=np.float64).reshape(n_rows, n_aux),
+            similarity=np.array([row[2] for row in self._train_rows], dtype=np.float64).reshape(n_rows, n_aux),
+            auxiliary_names=np.array(self.model.auxiliary_names, dtype=str),
+            eval_timesteps=np.array([row[0] for row in self._eval_rows], dtype=np.int64),
+            eval_returns=np.array([row[1] for row in self._eval_rows], dtype=np.float64),
+            component_names=np.array(self.model.component_names, dtype=str),
+            **report,
+        )
+        super()._on_training_end()
+
+
+class DenseReturnCallback(BaseCallback):
+    """
+    Evaluate the acting policy on ``r_o + sum_i f_i`` as well, into ``log_path`` (npz).
+
+    For Lunar Lander (sparse), whose four shaping terms sum with ``r_o`` to gymnasium's own reward, this is
+    the return that published LunarLanderContinuous numbers use. The eval env is the registered env (by the
+    training env's id and kwargs) under ``SummedShapingWrapper``, with the ``Monitor`` on top, so that it
+    records the summed reward, seeded with the model's seed. Saved arrays: ``timesteps`` ``[E]``, ``results``
+    ``[E, episodes]``.
+
+    :param log_path: the npz file, rewritten after every evaluation
+    :param eval_freq: evaluate every ``eval_freq`` calls of ``env.step``
+    :param n_eval_episodes: episodes per evaluation (deterministic)
+    """
+
+    def __init__(self, log_path: str, eval_freq: int = 10_000, n_eval_episodes: int = 5, verbose: int = 0):
+        super().__init__(verbose)
+        self.log_path = log_path
+        self.eval_freq = eval_freq
+        self.n_eval_episodes = n_eval_episodes
+        self._timesteps: list[int] = []
+        self._results: list[list[float]] = []
+
+    def _init_callback(self) -> None:
+        self.eval_env = registered_eval_env(self.training_env, self.model.seed, SummedShapingWrapper)
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.eval_freq == 0:
+            self.evaluate()
+        return True
+
+    def evaluate(self) -> None:
+        """One evaluation, appended to ``log_path``."""
+        returns, _ = evaluate_policy(
+            self.model, self.eval_env, n_eval_episodes=self.n_eval_episodes, return_episode_rewards=True
+        )
+        self._timesteps.append(self.num_timesteps)
+        self._results.append([float(r) for r in returns])
+        self.logger.record("eval/dense_mean_reward", float(np.mean(returns)))
+        os.makedirs(os.path.dirname(self.log_path) or ".", exist_ok=True)
+        np.savez(self.log_path, timesteps=np.array(self._timesteps), results=np.array(self._results))

@@ -329,3 +329,21 @@ class PotentialShapingWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], g
         self._last_potential = next_potential
         info[ORIGINAL_REWARD_INFO_KEY] = reward
         return next_obs, float(reward) + shaping, terminated, truncated, info
+
+
+class EmptyShapingWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """
+    Hide the env's shaping rewards from MRF, so that MRF trains with n = 0: discrete SAC on the reward.
+
+    Put it last: a ``SummedShapingWrapper`` or ``PotentialShaping`` before it has already used the terms.
+    """
+
+    def __init__(self, env: gym.Env):
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.Wrapper.__init__(self, env)
+        setattr(self, SHAPING_NAMES_ATTR, ())
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info[SHAPING_INFO_KEY] = np.zeros(0, dtype=np.float32)
+        return obs, reward, terminated, truncated, info

@@ -2,6 +2,7 @@
 
 import os
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -12,30 +13,20 @@ from scipy import stats
 from stable_baselines3 import DQN
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_mrf import MRF, benchmark
-from sb3_mrf.benchmark import (
-    BenchmarkDiagnosticsCallback,
-    DenseReturnCallback,
-    EmptyShapingWrapper,
+from sb3_mrf import MRF
+from sb3_mrf.benchmark.aggregation import group_runs, read_archive, summarise, write_raw
+from sb3_mrf.benchmark.methods import RunSpec, is_finished, make_run_spec, read_zoo_entry
+from sb3_mrf.benchmark.records import (
     RunRecord,
-    RunSpec,
     area_under_curve,
     final_window,
-    git_head,
-    group_runs,
     iqm_curve_with_ci,
     iqm_with_ci,
-    is_finished,
-    make_run_spec,
-    read_archive,
-    relocated,
-    run_all,
-    run_one,
     solve_fraction,
-    write_raw,
-    write_versions,
 )
-from sb3_mrf.wrappers import SHAPING_INFO_KEY, SummedShapingWrapper
+from sb3_mrf.benchmark.runner import git_head, main, relocated, run_all, run_one, write_versions
+from sb3_mrf.callbacks import BenchmarkDiagnosticsCallback, DenseReturnCallback
+from sb3_mrf.wrappers import SHAPING_INFO_KEY, EmptyShapingWrapper, SummedShapingWrapper
 
 
 def test_iqm_is_the_interquartile_mean_and_its_ci_contains_it():
@@ -100,7 +91,7 @@ def test_methods_map_to_the_shipped_configs():
     assert discrete_sac.algo == "mrf"  # SB3's SAC has no Discrete version: MRF with n = 0
     assert discrete_sac.hyperparams["env_wrapper"] == [
         "sb3_mrf.wrappers.SummedShapingWrapper",
-        "sb3_mrf.benchmark.EmptyShapingWrapper",
+        "sb3_mrf.wrappers.EmptyShapingWrapper",
     ]
     box_sac = make_run_spec("MountainCarContinuousShaped-v0", "sac_pbrs", 0, "small", "out")
     assert (box_sac.algo, os.path.basename(box_sac.conf)) == ("sac", "sac_potential.yml")
@@ -117,14 +108,14 @@ def test_methods_map_to_the_shipped_configs():
     with pytest.raises(ValueError, match="unknown method 'ppo', expected one of"):
         make_run_spec("RandomWalk-v0", "ppo", 0, "small", "out")
     with pytest.raises(ValueError, match="unknown backend 'slurm', expected 'local' or 'ray'"):
-        benchmark.run_all([], backend="slurm")
+        run_all([], backend="slurm")
 
 
 def test_hungry_thirsty_runs_the_papers_component_lists(tmp_path):
     """Sec. 4.2: MRF_0 is discrete SAC (no component but the target), MRF_5 has r1..r3 and the f = 0 auxiliary."""
     out = str(tmp_path / "bench")
     args = ["--suite", "hungry_thirsty", "--seeds", "1", "--methods", "sac", "mrf_5", "--n-timesteps", "200"]
-    assert benchmark.main([*args, "--out", out]) == 0
+    assert main([*args, "--out", out]) == 0
     names = {
         method: list(
             np.load(os.path.join(out, "runs", "HungryThirsty-v0", method, "seed0", "diagnostics.npz"))[
@@ -159,7 +150,7 @@ TINY_RANDOM_WALK = ["--suite", "random_walk", "--seeds", "1", "--methods", "mrf_
 def tiny_random_walk(tmp_path_factory) -> Path:
     """The ``--out`` of a tiny Random Walk benchmark on the local processes: an MRF run and a DQN run."""
     out = tmp_path_factory.mktemp("bench")
-    assert benchmark.main([*TINY_RANDOM_WALK, "--out", str(out)]) == 0
+    assert main([*TINY_RANDOM_WALK, "--out", str(out)]) == 0
     return out
 
 
@@ -182,7 +173,7 @@ def test_ray_tasks_give_the_runs_of_the_local_processes(tiny_random_walk, tmp_pa
     """The tiny benchmark on a local Ray of 2 CPUs: the same files, curves and diagnostics as the local processes."""
     pytest.importorskip("ray")
     local, on_ray = tiny_random_walk, tmp_path / "ray"
-    assert benchmark.main([*TINY_RANDOM_WALK, "--out", str(on_ray), "--backend", "ray", "--jobs", "2"]) == 0
+    assert main([*TINY_RANDOM_WALK, "--out", str(on_ray), "--backend", "ray", "--jobs", "2"]) == 0
 
     def files(out: Path) -> list[str]:
         return sorted(str(path.relative_to(out)) for path in (out / "runs").rglob("*"))
@@ -192,6 +183,16 @@ def test_ray_tasks_give_the_runs_of_the_local_processes(tiny_random_walk, tmp_pa
     assert sorted(got.files) == sorted(expected.files) and "RandomWalk-v0/mrf_reg/lambda" in got.files
     for key in expected.files:
         np.testing.assert_array_equal(got[key], expected[key], err_msg=key)
+
+
+def test_the_subpackage_runs_as_a_module_with_the_runners_command_line(tmp_path):
+    """``python -m sb3_mrf.benchmark`` runs ``sb3_mrf.benchmark.runner.main`` (the package's ``__main__``)."""
+    args = ["--suite", "random_walk", "--methods", "dqn", "--seeds", "1", "--aggregate-only", "--out", str(tmp_path)]
+    result = subprocess.run(
+        [sys.executable, "-m", "sb3_mrf.benchmark", *args], capture_output=True, text=True, check=False
+    )
+    assert result.returncode == 0, result.stderr
+    assert "no finished runs to aggregate" in result.stdout
 
 
 def test_the_ray_backend_without_ray_says_how_to_install_it(monkeypatch):
@@ -205,7 +206,7 @@ def test_a_relocated_run_writes_all_its_files_under_the_new_folder(tmp_path):
     moved = relocated(spec, str(tmp_path / "scratch"))
     assert moved.run_dir == os.path.join(tmp_path, "scratch", "mrf", "RandomWalk-v0_1")
     [diagnostics] = moved.hyperparams["callback"]
-    assert diagnostics["sb3_mrf.benchmark.BenchmarkDiagnosticsCallback"]["log_path"] == str(
+    assert diagnostics["sb3_mrf.callbacks.BenchmarkDiagnosticsCallback"]["log_path"] == str(
         tmp_path / "scratch" / "diagnostics.npz"
     )
     assert str(tmp_path / "out") not in " ".join(moved.command())
@@ -258,7 +259,7 @@ def test_grouped_runs_are_in_seed_order_and_cut_to_the_shortest():
 def test_the_dense_return_is_tabulated_over_the_seeds_that_have_one(tmp_path):
     runs = {("LunarLanderContinuousSparse-v3", "sac", seed): _mrf_record(seed) for seed in (0, 1, 2)}
     runs[("LunarLanderContinuousSparse-v3", "sac", 3)] = RunRecord(np.array([100, 200]), np.array([0.0, 1.0]))
-    [row] = benchmark.summarise(group_runs(runs))
+    [row] = summarise(group_runs(runs))
     assert (row["seeds"], row["dense_seeds"]) == (4, 3)
     assert row["dense_final_iqm"] == pytest.approx(1.0)  # the IQM of 0, 1, 2
     write_raw(group_runs(runs), str(tmp_path))
@@ -268,17 +269,17 @@ def test_the_dense_return_is_tabulated_over_the_seeds_that_have_one(tmp_path):
 def test_a_clean_clone_adds_seeds_to_the_committed_archive_and_redoes_none(tmp_path, capsys):
     out = str(tmp_path / "bench")
     args = ["--suite", "random_walk", "--methods", "dqn", "--n-timesteps", "200", "--out", out]
-    assert benchmark.main([*args, "--seeds", "1"]) == 0
+    assert main([*args, "--seeds", "1"]) == 0
     first = np.load(os.path.join(out, "raw.npz"))["RandomWalk-v0/dqn/curves"]
     shutil.rmtree(os.path.join(out, "runs"))  # what a clone has: raw.npz, not the ignored run folders
     capsys.readouterr()
-    assert benchmark.main([*args, "--seeds", "2"]) == 0
+    assert main([*args, "--seeds", "2"]) == 0
     assert "2 runs, 1 already finished, 1 to train" in capsys.readouterr().out
     raw = np.load(os.path.join(out, "raw.npz"))
     np.testing.assert_array_equal(raw["RandomWalk-v0/dqn/seeds"], [0, 1])
     np.testing.assert_array_equal(raw["RandomWalk-v0/dqn/curves"][0], first[0])
     # aggregating one seed tabulates that seed and keeps the other in the archive
-    assert benchmark.main([*args, "--seeds", "1", "--first-seed", "1", "--aggregate-only"]) == 0
+    assert main([*args, "--seeds", "1", "--first-seed", "1", "--aggregate-only"]) == 0
     assert "| RandomWalk-v0 | dqn | 1 |" in Path(out, "summary.md").read_text()
     np.testing.assert_array_equal(np.load(os.path.join(out, "raw.npz"))["RandomWalk-v0/dqn/seeds"], [0, 1])
 
@@ -351,8 +352,6 @@ def test_dense_return_callback_scores_r_o_plus_the_shaping(tmp_path):
 
 
 def test_hungry_thirstys_paper_methods_run_the_papers_list_and_transfer_methods_add_novelty():
-    from sb3_mrf.benchmark import read_zoo_entry
-
     entry = read_zoo_entry(
         make_run_spec("HungryThirsty-v0", "mrf_transfer", 0, "small", "out").conf, "HungryThirsty-v0"
     )

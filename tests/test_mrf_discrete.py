@@ -11,7 +11,8 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_mrf import MRF, ShapingRewardWrapper
-from sb3_mrf.benchmark import BenchmarkDiagnosticsCallback, final_window
+from sb3_mrf.benchmark.records import final_window
+from sb3_mrf.callbacks import BenchmarkDiagnosticsCallback
 
 TINY = dict(learning_starts=64, batch_size=32, seed=0, policy_kwargs=dict(net_arch=[32]))
 

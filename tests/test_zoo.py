@@ -491,7 +491,8 @@ def test_the_benchmark_runs_from_an_installed_wheel_with_every_config_it_names(t
     # No PYTHONPATH and a folder outside the checkout: only the installed copy can be found
     elsewhere, env = tmp_path / "elsewhere", {**ENV, "PYTHONPATH": ""}
     elsewhere.mkdir()
-    code = "import sb3_mrf.benchmark as b; print(*{s.conf for s in b.plan('paper', None, None, [0], 'small', '.')[0]})"
+    plan = "methods.plan('paper', None, None, [0], 'small', '.')[0]"
+    code = f"from sb3_mrf.benchmark import methods; print(*{{s.conf for s in {plan}}})"
     confs = run([str(python), "-c", code], env=env, cwd=elsewhere).stdout.split()
     assert {Path(conf).parent for conf in confs} == {configs}
     assert {Path(conf).name for conf in confs} == packaged  # every method of every env, every shipped yml

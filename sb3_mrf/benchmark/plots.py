@@ -1,4 +1,4 @@
-"""Figures of ``sb3_mrf.benchmark`` (matplotlib, Agg, PNG), one file per env and kind.
+"""Figures of the benchmark (matplotlib, Agg, PNG), one file per env and kind.
 
 - ``curves_<env>.png``: IQM of the evaluation return on ``r_o`` over seeds, with its 95% bootstrap band
 - ``lambda_<env>.png``: lambda per auxiliary component over training, one panel per MRF method (Fig. 4/6)
@@ -9,7 +9,6 @@ Diagnostics are drawn as the mean over seeds with a min-max band.
 """
 
 import os
-from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -17,14 +16,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-if TYPE_CHECKING:
-    from sb3_mrf.benchmark import MethodResult
+from sb3_mrf.benchmark.methods import ALL_METHODS, ENVS
+from sb3_mrf.benchmark.records import MethodResult, iqm_curve_with_ci
 
 
-def plot_curves(env_id: str, results: list["MethodResult"], path: str) -> None:
+def plot_curves(env_id: str, results: list[MethodResult], path: str) -> None:
     """Learning curves with CI bands, one line per method."""
-    from sb3_mrf.benchmark import ENVS, iqm_curve_with_ci
-
     fig, ax = plt.subplots(figsize=(6, 4))
     for result in results:
         iqm, ci = iqm_curve_with_ci(result.curves)
@@ -40,7 +37,7 @@ def plot_curves(env_id: str, results: list["MethodResult"], path: str) -> None:
     plt.close(fig)
 
 
-def _plot_per_component(env_id: str, results: list["MethodResult"], key: str, ylabel: str, path: str) -> bool:
+def _plot_per_component(env_id: str, results: list[MethodResult], key: str, ylabel: str, path: str) -> bool:
     """One panel per MRF method, one line per component of ``diagnostics[key]`` ``[T, n]``."""
     if key == "eval_returns":
         x_key, names_key = "eval_timesteps", "component_names"
@@ -74,10 +71,8 @@ def _plot_per_component(env_id: str, results: list["MethodResult"], key: str, yl
     return True
 
 
-def plot_all(results: dict[tuple[str, str], "MethodResult"], out: str) -> list[str]:
+def plot_all(results: dict[tuple[str, str], MethodResult], out: str) -> list[str]:
     """Every figure of every env in ``results``, into ``out``; returns the paths written."""
-    from sb3_mrf.benchmark import ALL_METHODS
-
     order = {m: i for i, m in enumerate(ALL_METHODS)}
     paths = []
     for env_id in sorted({env for env, _ in results}):

@@ -1,0 +1,285 @@
+"""The benchmark's tables, archive and figures from the finished runs of an ``--out`` folder.
+
+``aggregate`` writes ``summary.md``/``summary.csv`` (final and area-under-curve IQM with 95% stratified-bootstrap
+CIs from ``rliable``, and the fraction of solved seeds), ``lambda.md``/``lambda.csv``, the ``raw.npz`` archive
+and the figures of ``sb3_mrf.benchmark.plots``.
+"""
+
+import csv
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from sb3_mrf.benchmark.methods import ALL_METHODS, ENVS, RunKey, RunSpec, is_finished
+from sb3_mrf.benchmark.plots import plot_all
+from sb3_mrf.benchmark.records import (
+    MethodResult,
+    RunRecord,
+    area_under_curve,
+    final_window,
+    iqm_with_ci,
+    solve_fraction,
+)
+
+
+def load_curve(spec: RunSpec) -> tuple[np.ndarray, np.ndarray]:
+    """The zoo's ``evaluations.npz`` of a run: timesteps ``[T]`` and mean return per evaluation ``[T]``."""
+    data = np.load(os.path.join(spec.run_dir, "evaluations.npz"))
+    return data["timesteps"], data["results"].mean(axis=1)
+
+
+def load_diagnostics(spec: RunSpec) -> dict[str, np.ndarray] | None:
+    """A run's ``diagnostics.npz`` (MRF runs), or None."""
+    path = os.path.join(spec.folder, "diagnostics.npz")
+    if not os.path.isfile(path):
+        return None
+    with np.load(path) as data:
+        return {key: data[key] for key in data.files}
+
+
+def load_run(spec: RunSpec) -> RunRecord:
+    """A finished run's evaluations, diagnostics and dense final return, from its zoo folder."""
+    timesteps, curve = load_curve(spec)
+    dense_path = os.path.join(spec.folder, "dense.npz")
+    dense_final = float(np.load(dense_path)["results"][-1].mean()) if os.path.isfile(dense_path) else None
+    return RunRecord(timesteps, curve, load_diagnostics(spec), dense_final)
+
+
+def collect(specs: Sequence[RunSpec], archive: dict[RunKey, RunRecord] | None = None) -> dict[RunKey, RunRecord]:
+    """
+    Every finished run of ``specs``: from its zoo folder, or else from ``archive`` (``read_archive``).
+
+    The folder wins, so a run redone with ``--force`` replaces its archived copy.
+    """
+    runs = {}
+    for spec in specs:
+        if is_finished(spec):
+            runs[spec.key] = load_run(spec)
+        elif archive and spec.key in archive:
+            runs[spec.key] = archive[spec.key]
+    return runs
+
+
+def group_runs(runs: dict[RunKey, RunRecord]) -> dict[tuple[str, str], MethodResult]:
+    """Runs grouped by (env, method), in seed order; curves are cut to the shortest run."""
+    grouped: dict[tuple[str, str], list[tuple[int, RunRecord]]] = {}
+    for (env_id, method, seed), run in sorted(runs.items()):
+        grouped.setdefault((env_id, method), []).append((seed, run))
+    results = {}
+    for (env_id, method), group in grouped.items():
+        length = min(len(run.timesteps) for _, run in group)
+        dense = [run.dense_final for _, run in group]
+        results[(env_id, method)] = MethodResult(
+            env_id=env_id,
+            method=method,
+            seeds=[seed for seed, _ in group],
+            timesteps=group[0][1].timesteps[:length],
+            curves=np.stack([run.curve[:length] for _, run in group]),
+            diagnostics=[run.diagnostics for _, run in group if run.diagnostics is not None],
+            dense_final=None if all(d is None for d in dense) else np.array(dense, dtype=np.float64),
+        )
+    return results
+
+
+def summarise(results: dict[tuple[str, str], MethodResult]) -> list[dict[str, Any]]:
+    """One row per (env, method): final and AUC IQM with CIs, and the solve fraction."""
+    rows = []
+    for (env_id, method), result in results.items():
+        final = result.curves[:, -1]
+        final_iqm = iqm_with_ci(final)
+        auc_iqm = iqm_with_ci(area_under_curve(result.curves))
+        threshold = ENVS[env_id].solve_threshold
+        # A seed archived before dense_final was kept has none: the dense IQM is over the seeds that do
+        dense_final = np.array([]) if result.dense_final is None else result.dense_final
+        dense_final = dense_final[~np.isnan(dense_final)]
+        dense = iqm_with_ci(dense_final) if len(dense_final) else (float("nan"),) * 3
+        rows.append(
+            {
+                "env": env_id,
+                "method": method,
+                "seeds": len(result.seeds),
+                "steps": int(result.timesteps[-1]),
+                "final_iqm": final_iqm[0],
+                "final_ci_low": final_iqm[1],
+                "final_ci_high": final_iqm[2],
+                "auc_iqm": auc_iqm[0],
+                "auc_ci_low": auc_iqm[1],
+                "auc_ci_high": auc_iqm[2],
+                "solved": solve_fraction(final, threshold),
+                "solve_threshold": threshold,
+                "dense_seeds": len(dense_final),
+                "dense_final_iqm": dense[0],
+                "dense_final_ci_low": dense[1],
+                "dense_final_ci_high": dense[2],
+            }
+        )
+    order = {m: i for i, m in enumerate(ALL_METHODS)}
+    return sorted(rows, key=lambda row: (row["env"], order.get(row["method"], 99)))
+
+
+def lambda_rows(results: dict[tuple[str, str], MethodResult], small: float = 0.1) -> list[dict[str, Any]]:
+    """
+    Per MRF method and auxiliary component: final lambda and similarity over seeds, and seeds below ``small``.
+
+    "Final" is the mean over the last 10% of training's records (``final_window``).
+    """
+    rows = []
+    for (env_id, method), result in results.items():
+        runs = [d for d in result.diagnostics if len(d["train_timesteps"]) > 0 and d["lambda_"].shape[1] > 0]
+        if not runs:
+            continue
+        final_lambda = np.stack([final_window(d["lambda_"]) for d in runs])  # [seeds, n_aux]
+        final_similarity = np.stack([final_window(d["similarity"]) for d in runs])  # [seeds, n_aux]
+        for i, name in enumerate(runs[0]["auxiliary_names"]):
+            rows.append(
+                {
+                    "env": env_id,
+                    "method": method,
+                    "component": str(name),
+                    "seeds": len(runs),
+                    "final_lambda_mean": float(final_lambda[:, i].mean()),
+                    "final_lambda_min": float(final_lambda[:, i].min()),
+                    "final_lambda_max": float(final_lambda[:, i].max()),
+                    f"seeds_lambda_below_{small}": int((final_lambda[:, i] < small).sum()),
+                    "final_similarity_mean": float(np.nanmean(final_similarity[:, i])),
+                }
+            )
+    return rows
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return "n/a" if np.isnan(value) else f"{value:.2f}"
+    return "n/a" if value is None else str(value)
+
+
+def write_tables(rows: list[dict[str, Any]], lambdas: list[dict[str, Any]], out: str) -> None:
+    """``summary.csv``/``summary.md`` and ``lambda.csv``/``lambda.md`` in ``out``."""
+    os.makedirs(out, exist_ok=True)
+    for name, table in (("summary", rows), ("lambda", lambdas)):
+        if not table:
+            continue
+        columns = list(table[0])
+        with open(os.path.join(out, f"{name}.csv"), "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=columns)
+            writer.writeheader()
+            writer.writerows(table)
+    lines = [
+        "| env | method | seeds | steps | final IQM [95% CI] | AUC IQM [95% CI] | solved |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in rows:
+        solved = "n/a" if np.isnan(row["solved"]) else f"{round(row['solved'] * row['seeds'])}/{row['seeds']}"
+        lines.append(
+            f"| {row['env']} | {row['method']} | {row['seeds']} | {row['steps']} | {row['final_iqm']:.1f} "
+            f"[{row['final_ci_low']:.1f}, {row['final_ci_high']:.1f}] | {row['auc_iqm']:.1f} "
+            f"[{row['auc_ci_low']:.1f}, {row['auc_ci_high']:.1f}] | {solved} |"
+        )
+    if any(not np.isnan(row["dense_final_iqm"]) for row in rows):
+        lines.append("")
+        lines.append("Final IQM of the return on r_o + sum_i f_i (Lunar Lander: gymnasium's dense return):")
+        lines.append("")
+        lines += ["| env | method | seeds | dense final IQM [95% CI] |", "| --- | --- | --- | --- |"]
+        lines += [
+            f"| {row['env']} | {row['method']} | {row['dense_seeds']} | {row['dense_final_iqm']:.1f} "
+            f"[{row['dense_final_ci_low']:.1f}, {row['dense_final_ci_high']:.1f}] |"
+            for row in rows
+            if not np.isnan(row["dense_final_iqm"])
+        ]
+    with open(os.path.join(out, "summary.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    if lambdas:
+        columns = list(lambdas[0])
+        lines = ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
+        lines += ["| " + " | ".join(_fmt(row[c]) for c in columns) + " |" for row in lambdas]
+        with open(os.path.join(out, "lambda.md"), "w") as f:
+            f.write("\n".join(lines) + "\n")
+
+
+# diagnostics.npz's per-seed series and the x axis each is recorded on; the names are the same for every seed
+DIAGNOSTIC_SERIES = (
+    ("lambda_", "train_timesteps"),
+    ("similarity", "train_timesteps"),
+    ("eval_returns", "eval_timesteps"),
+)
+DIAGNOSTIC_NAMES = ("auxiliary_names", "component_names")
+
+
+def write_raw(results: dict[tuple[str, str], MethodResult], out: str) -> None:
+    """
+    Every run's curve and diagnostics in one ``raw.npz`` (small, unlike the zoo's run folders, which git
+    ignores): the archive that ``read_archive`` resumes from.
+
+    Keys ``<env>/<method>/<field>``: ``seeds``, ``timesteps``, ``curves`` ``[seeds, T]`` (the zoo's
+    evaluations, mean over episodes), ``dense_final`` ``[seeds]`` where a seed has one (NaN for the others)
+    and, where every seed has diagnostics (MRF), ``lambda``/``similarity`` ``[seeds, T', n_aux]``,
+    ``train_timesteps``, ``eval_returns`` ``[seeds, E, n_components]``, ``eval_timesteps`` and the names.
+    """
+    arrays: dict[str, np.ndarray] = {}
+    for (env_id, method), result in results.items():
+        prefix = f"{env_id}/{method}/"
+        arrays[prefix + "seeds"] = np.array(result.seeds)
+        arrays[prefix + "timesteps"] = result.timesteps
+        arrays[prefix + "curves"] = result.curves
+        if result.dense_final is not None:
+            arrays[prefix + "dense_final"] = result.dense_final
+        runs = result.diagnostics
+        if runs and len(runs) == len(result.seeds):
+            for key, x_key in DIAGNOSTIC_SERIES:
+                length = min(len(d[x_key]) for d in runs)
+                arrays[prefix + key.rstrip("_")] = np.stack([d[key][:length] for d in runs])
+                arrays[prefix + x_key] = runs[0][x_key][:length]
+            for key in DIAGNOSTIC_NAMES:
+                arrays[prefix + key] = runs[0][key]
+    np.savez_compressed(os.path.join(out, "raw.npz"), **arrays)
+
+
+def read_archive(out: str) -> dict[RunKey, RunRecord]:
+    """
+    The runs archived in ``out/raw.npz`` (``write_raw``), one record per seed; empty without the file.
+
+    A clone of the repository has the committed ``raw.npz`` but not the run folders, so these count as
+    finished: a benchmark resumed on a clean clone adds seeds and methods to the committed ones, and
+    redoes none. Archives written before ``dense_final`` was kept have no dense return (``summarise``).
+    """
+    path = os.path.join(out, "raw.npz")
+    if not os.path.isfile(path):
+        return {}
+    runs = {}
+    with np.load(path) as data:
+        for seeds_key in (key for key in data.files if key.endswith("/seeds")):
+            prefix = seeds_key[: -len("seeds")]
+            env_id, method = prefix.strip("/").split("/")
+            # Each access of an npz key decompresses it: read every array of the method once
+            fields = {key[len(prefix) :]: data[key] for key in data.files if key.startswith(prefix)}
+            dense = fields.get("dense_final")
+            for i, seed in enumerate(fields["seeds"]):
+                diagnostics = None
+                if "lambda" in fields:
+                    diagnostics = {key: fields[key.rstrip("_")][i] for key, _ in DIAGNOSTIC_SERIES}
+                    diagnostics |= {key: fields[key] for _, key in DIAGNOSTIC_SERIES}
+                    diagnostics |= {key: fields[key] for key in DIAGNOSTIC_NAMES}
+                dense_final = None if dense is None or np.isnan(dense[i]) else float(dense[i])
+                runs[(env_id, method, int(seed))] = RunRecord(
+                    fields["timesteps"], fields["curves"][i], diagnostics, dense_final
+                )
+    return runs
+
+
+def aggregate(specs: Sequence[RunSpec], out: str) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """
+    Tables and figures of every finished run of ``specs``, into ``out``.
+
+    ``raw.npz`` is rewritten with these runs and every other run it archived (other seeds, methods or envs),
+    so that aggregating a subset never drops what the folder holds.
+    """
+    archive = read_archive(out)
+    runs = collect(specs, archive)
+    results = group_runs(runs)
+    rows, lambdas = summarise(results), lambda_rows(results)
+    write_tables(rows, lambdas, out)
+    write_raw(group_runs(archive | runs), out)
+    plot_all(results, out)
+    return rows, lambdas

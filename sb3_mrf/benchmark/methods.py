@@ -1,0 +1,327 @@
+"""What the benchmark runs: the envs and their budgets, the methods, the suites, and one zoo run per key.
+
+A key is (env, method, seed). Imported by the runner, the aggregation and the plots; it imports none of them.
+"""
+
+import os
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from sb3_mrf.zoo import config_path
+
+
+@dataclass(frozen=True)
+class EnvSetup:
+    """
+    How one env is benchmarked.
+
+    :param budgets: ``n_timesteps`` per budget name
+    :param eval_freq: steps between evaluations, per budget name
+    :param eval_episodes: episodes per evaluation (all policies are deterministic)
+    :param solve_threshold: a seed solves the task when its final evaluation return is at least this
+    :param discrete: Discrete actions: SAC-based baselines run as MRF with n = 0
+    :param potential: dotted path of a state potential for ``sac_pbrs`` on a discrete env (None: absent)
+    :param methods: the methods of the ``paper`` suite on this env
+    :param dense_return: also evaluate pi_o on ``r_o + sum_i f_i`` (Lunar Lander: gymnasium's own return)
+    :param small_hyperparams: zoo overrides of the ``small`` budget for every method (e.g. an earlier
+        ``learning_starts`` where the yml's would take most of the small budget)
+    :param paper_list_hyperparams: zoo overrides that give the paper's methods (``MRF_METHODS``,
+        ``PAPER_BOUND_METHOD``, ``component_lists``) the paper's own shaping list, where ``mrf.yml``'s entry adds a
+        term beyond it (Hungry-Thirsty's novelty term); the transfer methods keep the entry's list
+    :param component_lists: methods that run ``mrf.yml``'s own entry with another shaping list, each
+        with the ``env_kwargs`` that select it (Hungry-Thirsty: the paper's MRF_5)
+    """
+
+    budgets: dict[str, int]
+    eval_freq: dict[str, int]
+    eval_episodes: int
+    solve_threshold: float | None
+    discrete: bool
+    potential: str | None = None
+    methods: tuple[str, ...] = ()
+    dense_return: bool = False
+    small_hyperparams: dict[str, Any] = field(default_factory=dict)
+    paper_list_hyperparams: dict[str, Any] = field(default_factory=dict)
+    component_lists: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+MRF_METHODS = ("mrf", "mrf_reg", "mrf_reg_adv")
+# mrf_reg under the paper's own Eq. 8 (kl_coef 1), on the envs whose mrf.yml entry sets another kl_coef
+PAPER_BOUND_METHOD = "mrf_reg_kl1"
+# Sec. 4.2's shorter list on Hungry-Thirsty: MRF_5 is r1..r3 and the f = 0 auxiliary. Its MRF_7 (r1..r5 and
+# the f = 0 auxiliary) is the yml's entry as it is, which mrf_reg_adv runs.
+HUNGRY_THIRSTY_LISTS = {"mrf_5": {"distance_shaping": False}}
+# Transfer beyond Eq. 8 (docs/mrf.md, "Transfer"): mrf.yml's entry under the paper's bound (kl_coef 1), with
+# critic-guided distillation and scheduled behaviour each on or off. mrf_paper is the paper's method as it is;
+# mrf_transfer has both; mrf_transfer_best adds the target critic's best-policy bootstrap.
+TRANSFER_METHODS: dict[str, dict[str, str]] = {
+    "mrf_paper": {"transfer": "paper", "behaviour": "target", "target_bootstrap": "own"},
+    "mrf_guided": {"transfer": "guided", "behaviour": "target", "target_bootstrap": "own"},
+    "mrf_scheduled": {"transfer": "paper", "behaviour": "scheduled", "target_bootstrap": "own"},
+    "mrf_transfer": {"transfer": "guided", "behaviour": "scheduled", "target_bootstrap": "own"},
+    "mrf_transfer_best": {"transfer": "guided", "behaviour": "scheduled", "target_bootstrap": "best"},
+}
+# What answers "does transfer beat the baselines": the three SAC baselines, the paper, and both mechanisms.
+TRANSFER_SUITE_METHODS = ("sac", "sac_rs", "sac_pbrs", "mrf_paper", "mrf_transfer")
+ENVS: dict[str, EnvSetup] = {
+    # Goal: +100 at S_G, -0.1 per step, so any return above 90 reached the goal (the best is 99.8).
+    "RandomWalk-v0": EnvSetup(
+        budgets={"small": 5_000, "full": 10_000},
+        eval_freq={"small": 250, "full": 500},
+        eval_episodes=2,
+        solve_threshold=90.0,
+        discrete=True,
+        potential="sb3_mrf.shaping_sets.random_walk_potential",
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS, "dqn"),
+    ),
+    # r_o: 1 per step when not hungry, 200 steps. No accepted "solved" level: none is claimed.
+    # Sec. 4.2 compares MRF_0 (sac: discrete SAC, no shaping), MRF_5 (mrf_5) and MRF_7 (mrf_reg_adv).
+    "HungryThirsty-v0": EnvSetup(
+        budgets={"small": 20_000, "full": 200_000},
+        eval_freq={"small": 2_000, "full": 10_000},
+        eval_episodes=5,
+        solve_threshold=None,
+        discrete=True,
+        methods=("sac", "sac_rs", *MRF_METHODS, *HUNGRY_THIRSTY_LISTS, *TRANSFER_METHODS, "dqn"),
+        component_lists=HUNGRY_THIRSTY_LISTS,
+        paper_list_hyperparams={"env_wrapper": None},
+    ),
+    # +100 at the goal minus 0.1 a^2: 90 or more is a goal reached at a small energy cost (MRF's target in 20k steps).
+    "MountainCarContinuousShaped-v0": EnvSetup(
+        budgets={"small": 20_000, "full": 50_000},
+        eval_freq={"small": 2_000, "full": 5_000},
+        eval_episodes=5,
+        solve_threshold=90.0,
+        discrete=False,
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *TRANSFER_METHODS, "sac_gsde"),
+    ),
+    # The same task with the zoo's standard id and the speed and approach shaping of sb3_mrf.shaping_sets:
+    # the speed term's own policy reaches the goal without exploration noise; the paper's approach and away do not.
+    "MountainCarContinuous-v0": EnvSetup(
+        budgets={"small": 20_000, "full": 50_000},
+        eval_freq={"small": 2_000, "full": 5_000},
+        eval_episodes=5,
+        solve_threshold=90.0,
+        discrete=False,
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *TRANSFER_METHODS, "sac_gsde"),
+    ),
+    # Sparse r_o: the terminal +-100 and the fuel costs. 50 or more: landed (provisional threshold).
+    "LunarLanderContinuousSparse-v3": EnvSetup(
+        budgets={"small": 20_000, "full": 500_000},
+        eval_freq={"small": 5_000, "full": 10_000},
+        eval_episodes=5,
+        solve_threshold=50.0,
+        discrete=False,
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS),
+        dense_return=True,
+        small_hyperparams={"learning_starts": 2_000},
+    ),
+    # gymnasium's Hopper reward; 2500 as the usual "hops well" level (provisional threshold).
+    "HopperShaped-v5": EnvSetup(
+        budgets={"small": 10_000, "full": 1_000_000},
+        eval_freq={"small": 2_500, "full": 10_000},
+        eval_episodes=5,
+        solve_threshold=2500.0,
+        discrete=False,
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS),
+        small_hyperparams={"learning_starts": 2_000},
+    ),
+}
+SUITES: dict[str, dict[str, tuple[str, ...]]] = {
+    "paper": {env_id: setup.methods for env_id, setup in ENVS.items()},
+    # Sec. 4.1 alone
+    "random_walk": {"RandomWalk-v0": ENVS["RandomWalk-v0"].methods},
+    # Sec. 4.2 alone: MRF_0, MRF_5, MRF_7
+    "hungry_thirsty": {"HungryThirsty-v0": ("sac", "mrf_5", "mrf_reg_adv")},
+    # Transfer against the baselines, on every env that has them (Hungry-Thirsty has no potential: no sac_pbrs)
+    "transfer": {
+        env_id: tuple(method for method in (*TRANSFER_SUITE_METHODS, "dqn") if method in setup.methods)
+        for env_id, setup in ENVS.items()
+    },
+}
+ALL_METHODS = (
+    "sac",
+    "sac_rs",
+    "sac_pbrs",
+    *MRF_METHODS,
+    PAPER_BOUND_METHOD,
+    *TRANSFER_METHODS,
+    *HUNGRY_THIRSTY_LISTS,
+    "dqn",
+    "sac_gsde",
+)
+
+
+RunKey = tuple[str, str, int]  # (env, method, seed)
+
+
+@dataclass
+class RunSpec:
+    """One zoo run: ``rl_zoo3 train --algo <algo> -conf <conf> --env <env_id> ... --hyperparams <...>``."""
+
+    env_id: str
+    method: str
+    seed: int
+    algo: str
+    conf: str
+    n_timesteps: int
+    eval_freq: int
+    eval_episodes: int
+    folder: str
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+
+    def command(self) -> list[str]:
+        """The zoo command line; ``--hyperparams`` values are Python literals, which the zoo ``eval``s."""
+        cmd = [sys.executable, "-m", "sb3_mrf.zoo", "train", "--algo", self.algo, "--env", self.env_id]
+        cmd += ["-conf", self.conf, "-f", self.folder, "--seed", str(self.seed), "-n", str(self.n_timesteps)]
+        cmd += ["--eval-freq", str(self.eval_freq), "--eval-episodes", str(self.eval_episodes)]
+        cmd += ["--n-eval-envs", "1", "--num-threads", "1", "--device", "cpu", "--verbose", "0"]
+        if self.hyperparams:
+            cmd += ["--hyperparams", *(f"{key}:{value!r}" for key, value in self.hyperparams.items())]
+        return cmd
+
+    @property
+    def key(self) -> RunKey:
+        """(env, method, seed): what identifies the run in a folder and in its ``raw.npz`` archive."""
+        return self.env_id, self.method, self.seed
+
+    @property
+    def run_dir(self) -> str:
+        """The zoo's own run folder inside ``folder`` (``-f``): ``<algo>/<env>_1``."""
+        return os.path.join(self.folder, self.algo, f"{self.env_id}_1")
+
+
+def is_finished(spec: RunSpec) -> bool:
+    """A run is finished when the zoo saved its final model and its evaluations (the resume rule)."""
+    return os.path.isfile(os.path.join(spec.run_dir, f"{spec.env_id}.zip")) and os.path.isfile(
+        os.path.join(spec.run_dir, "evaluations.npz")
+    )
+
+
+def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) -> RunSpec:
+    """
+    The zoo invocation of one method on one env.
+
+    - ``sac``, ``sac_rs``, ``sac_pbrs``: SB3's SAC with ``hyperparams/sac_{original,shaping,potential}.yml``
+      on Box actions. On Discrete actions (no SB3 SAC), MRF with n = 0 (discrete SAC, the paper's MRF_0)
+      from ``mrf.yml``'s entry, its shaping set emptied by ``EmptyShapingWrapper`` after, for ``sac_rs``,
+      summing it into the reward, or, for ``sac_pbrs``, adding the env's potential-based term.
+    - ``mrf``: ``mrf.yml`` with ``reg_coef 0`` (the paper's basic MRF), raw-Q fusion.
+    - ``mrf_reg``: ``mrf.yml``'s ``reg_coef`` (MRF's default 1.0 where the entry sets none), raw-Q fusion.
+    - ``mrf_reg_adv``: as ``mrf_reg`` with ``fusion: advantage`` (docs/mrf.md, "A known weakness").
+    - ``mrf_reg_kl1``: as ``mrf_reg`` with ``kl_coef: 1``, the paper's Eq. 8, where the entry sets another.
+      These four keep ``transfer: paper`` and ``behaviour: target``, whatever MRF's defaults are.
+    - ``mrf_paper``, ``mrf_guided``, ``mrf_scheduled``, ``mrf_transfer``: ``mrf.yml``'s entry with ``kl_coef: 1``
+      and the ``transfer`` and ``behaviour`` of ``TRANSFER_METHODS``.
+    - ``mrf_5`` (Hungry-Thirsty, Sec. 4.2): ``mrf.yml``'s entry unchanged but for the paper's MRF_5
+      shaping list (``EnvSetup.component_lists``). The entry as it is, MRF_7, is ``mrf_reg_adv``.
+    - ``dqn``: SB3's DQN, ``hyperparams/dqn_original.yml`` (discrete envs).
+    - ``sac_gsde``: the zoo's tuned SAC with gSDE, ``hyperparams/sac_gsde.yml`` (Mountain Car).
+    """
+    setup = ENVS[env_id]
+    folder = os.path.join(out, "runs", env_id, method, f"seed{seed}")
+    spec = RunSpec(
+        env_id=env_id,
+        method=method,
+        seed=seed,
+        algo="mrf",
+        conf=config_path("mrf.yml"),
+        n_timesteps=setup.budgets[budget],
+        eval_freq=setup.eval_freq[budget],
+        eval_episodes=setup.eval_episodes,
+        folder=folder,
+    )
+    diagnostics = {
+        "sb3_mrf.callbacks.BenchmarkDiagnosticsCallback": {
+            "log_path": os.path.join(folder, "diagnostics.npz"),
+            "eval_freq": setup.eval_freq[budget],
+            "n_eval_episodes": setup.eval_episodes,
+        }
+    }
+    sac_confs = {"sac": "sac_original.yml", "sac_rs": "sac_shaping.yml", "sac_pbrs": "sac_potential.yml"}
+    if method in sac_confs and not setup.discrete:
+        spec.algo, spec.conf = "sac", config_path(sac_confs[method])
+    elif method in sac_confs:
+        wrappers: list[Any] = []
+        if method == "sac_rs":
+            wrappers.append("sb3_mrf.wrappers.SummedShapingWrapper")
+        elif method == "sac_pbrs":
+            if setup.potential is None:
+                raise ValueError(f"sac_pbrs is not defined on {env_id}: it has no state potential")
+            gamma = read_zoo_entry(spec.conf, env_id).get("gamma", 0.99)
+            wrappers.append({"sb3_mrf.shaping_sets.PotentialShaping": {"potential": setup.potential, "gamma": gamma}})
+        wrappers.append("sb3_mrf.wrappers.EmptyShapingWrapper")
+        # n = 0 with nothing added: the yml's f = 0 auxiliary would make it MRF with m = 1, not SAC
+        spec.hyperparams = {"env_wrapper": wrappers, "callback": [diagnostics], "original_reward_auxiliary": False}
+    elif method in (*MRF_METHODS, PAPER_BOUND_METHOD):
+        entry = read_zoo_entry(spec.conf, env_id)
+        reg_coef = 0.0 if method == "mrf" else float(entry.get("reg_coef", 1.0))
+        fusion = "advantage" if method == "mrf_reg_adv" else "q"
+        spec.hyperparams = {"reg_coef": reg_coef, "fusion": fusion, "callback": [diagnostics]}
+        spec.hyperparams.update({**TRANSFER_METHODS["mrf_paper"], **setup.paper_list_hyperparams})
+        if method == PAPER_BOUND_METHOD:
+            spec.hyperparams["kl_coef"] = 1.0
+    elif method in TRANSFER_METHODS:
+        spec.hyperparams = {**TRANSFER_METHODS[method], "kl_coef": 1.0, "callback": [diagnostics]}
+    elif method in setup.component_lists:
+        spec.hyperparams = {"env_kwargs": setup.component_lists[method], "callback": [diagnostics]}
+        spec.hyperparams.update({**TRANSFER_METHODS["mrf_paper"], **setup.paper_list_hyperparams})
+    elif method in HUNGRY_THIRSTY_LISTS:
+        raise ValueError(f"{method} is one of Hungry-Thirsty's shaping lists (Sec. 4.2), not defined on {env_id}")
+    elif method == "dqn":
+        if not setup.discrete:
+            raise ValueError(f"dqn needs Discrete actions, {env_id} has Box actions")
+        spec.algo, spec.conf = "dqn", config_path("dqn_original.yml")
+    elif method == "sac_gsde":
+        spec.algo, spec.conf = "sac", config_path("sac_gsde.yml")
+    else:
+        raise ValueError(f"unknown method {method!r}, expected one of {ALL_METHODS}")
+    if setup.dense_return:
+        dense = {
+            "sb3_mrf.callbacks.DenseReturnCallback": {
+                "log_path": os.path.join(folder, "dense.npz"),
+                "eval_freq": setup.eval_freq[budget],
+                "n_eval_episodes": setup.eval_episodes,
+            }
+        }
+        spec.hyperparams["callback"] = [*spec.hyperparams.get("callback", []), dense]
+    if budget == "small":
+        spec.hyperparams.update(setup.small_hyperparams)
+    if env_id not in read_zoo_config(spec.conf):
+        raise ValueError(f"{os.path.basename(spec.conf)} has no entry for {env_id}: {method} is absent there")
+    return spec
+
+
+def read_zoo_config(path: str) -> dict[str, Any]:
+    """A zoo yml file, with its ``!!float`` tags."""
+    import yaml
+
+    with open(path) as f:
+        return yaml.load(f, Loader=yaml.UnsafeLoader) or {}
+
+
+def read_zoo_entry(path: str, env_id: str) -> dict[str, Any]:
+    """One env's entry of a zoo yml file (empty if absent)."""
+    return read_zoo_config(path).get(env_id, {})
+
+
+def plan(
+    suite: str, envs: Sequence[str] | None, methods: Sequence[str] | None, seeds: Sequence[int], budget: str, out: str
+) -> tuple[list[RunSpec], list[str]]:
+    """Every run of a suite (filtered by ``envs``/``methods``), and a note for each method absent on an env."""
+    specs, absent = [], []
+    for env_id, env_methods in SUITES[suite].items():
+        if envs and env_id not in envs:
+            continue
+        for method in env_methods:
+            if methods and method not in methods:
+                continue
+            for seed in seeds:
+                try:
+                    specs.append(make_run_spec(env_id, method, seed, budget, out))
+                except ValueError as e:
+                    absent.append(f"{env_id} {method}: {e}")
+                    break
+    return specs, absent
