@@ -1,4 +1,4 @@
-# Baseline: SB3's DQN on the original reward r_o, the standard discrete reference (issue 5).
+# Baseline: SB3's DQN on the original reward r_o, the standard discrete reference.
 # rl_zoo3 train --algo dqn --env <id> -conf hyperparams/dqn_original.yml
 # The zoo has DQN configs for CartPole-v1 but not for the shipped discrete envs. These start from the zoo's
 # CartPole-v1 DQN entry (rl_zoo3 2.9 hyperparams/dqn.yml) with the same learning rate, buffer, batch size,
