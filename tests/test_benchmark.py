@@ -14,8 +14,16 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_mrf import MRF
-from sb3_mrf.benchmark.aggregation import group_runs, read_archive, summarise, write_raw
-from sb3_mrf.benchmark.methods import RunSpec, is_finished, make_run_spec, read_zoo_entry
+from sb3_mrf.benchmark.aggregation import collect, group_runs, read_archive, summarise, write_raw
+from sb3_mrf.benchmark.methods import (
+    ENVS,
+    SUITES,
+    RunSpec,
+    is_finished,
+    make_run_spec,
+    read_zoo_config,
+    read_zoo_entry,
+)
 from sb3_mrf.benchmark.records import (
     RunRecord,
     area_under_curve,
@@ -27,6 +35,7 @@ from sb3_mrf.benchmark.records import (
 from sb3_mrf.benchmark.runner import git_head, main, relocated, run_all, run_one, write_versions
 from sb3_mrf.callbacks import BenchmarkDiagnosticsCallback, DenseReturnCallback
 from sb3_mrf.wrappers import SHAPING_INFO_KEY, EmptyShapingWrapper, SummedShapingWrapper
+from sb3_mrf.zoo import config_path
 
 
 def test_iqm_is_the_interquartile_mean_and_its_ci_contains_it():
@@ -109,6 +118,45 @@ def test_methods_map_to_the_shipped_configs():
         make_run_spec("RandomWalk-v0", "ppo", 0, "small", "out")
     with pytest.raises(ValueError, match="unknown backend 'slurm', expected 'local' or 'ray'"):
         run_all([], backend="slurm")
+    tqc = make_run_spec("LunarLanderContinuousSparse-v3", "tqc", 0, "small", "out")
+    assert (tqc.algo, os.path.basename(tqc.conf)) == ("tqc", "tqc_original.yml")
+    with pytest.raises(ValueError, match="tqc needs Box actions, RandomWalk-v0 has Discrete actions"):
+        make_run_spec("RandomWalk-v0", "tqc", 0, "small", "out")
+
+
+# The zoo's tuned TQC entry that each Box env's tqc_original.yml entry copies: the task under the env's r_o
+TQC_ZOO_ENTRIES = {
+    "MountainCarContinuousShaped-v0": "MountainCarContinuous-v0",
+    "MountainCarContinuous-v0": "MountainCarContinuous-v0",
+    "LunarLanderContinuousSparse-v3": "LunarLanderContinuous-v3",
+    "HopperShaped-v5": "Hopper-v4",
+}
+
+
+def test_the_tqc_baseline_runs_the_zoos_tuned_entries_on_every_box_env():
+    import rl_zoo3
+
+    zoo = read_zoo_config(os.path.join(os.path.dirname(rl_zoo3.__file__), "hyperparams", "tqc.yml"))
+    ours = read_zoo_config(config_path("tqc_original.yml"))
+    box_envs = sorted(env_id for env_id, setup in ENVS.items() if not setup.discrete)
+    assert sorted(ours) == sorted(TQC_ZOO_ENTRIES) == box_envs
+    for env_id, zoo_id in TQC_ZOO_ENTRIES.items():
+        assert ours[env_id] == zoo[zoo_id], env_id
+        assert "tqc" in SUITES["paper"][env_id] and "tqc" in SUITES["transfer"][env_id], env_id
+
+
+def test_a_tiny_tqc_run_trains_sb3_contribs_tqc_through_the_zoo(tmp_path):
+    from sb3_contrib import TQC
+
+    spec = make_run_spec("HopperShaped-v5", "tqc", 0, "small", str(tmp_path))
+    spec.n_timesteps, spec.eval_freq = 300, 150
+    spec.hyperparams |= {"learning_starts": 100, "policy_kwargs": {"net_arch": [16]}}
+    assert run_one(spec)[1] == "done"
+    model = TQC.load(os.path.join(spec.run_dir, f"{spec.env_id}.zip"), device="cpu")
+    assert model.top_quantiles_to_drop_per_net == 5  # the zoo's Hopper entry
+    assert model._n_updates == 200  # one gradient step per env step after learning_starts
+    [row] = summarise(group_runs(collect([spec])))
+    assert (row["env"], row["method"], row["seeds"], row["steps"]) == ("HopperShaped-v5", "tqc", 1, 300)
 
 
 def test_hungry_thirsty_runs_the_papers_component_lists(tmp_path):

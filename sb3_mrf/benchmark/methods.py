@@ -95,7 +95,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=90.0,
         discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *TRANSFER_METHODS, "sac_gsde"),
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *TRANSFER_METHODS, "sac_gsde", "tqc"),
     ),
     # The same task with the zoo's standard id and the speed and approach shaping of sb3_mrf.shaping_sets:
     # the speed term's own policy reaches the goal without exploration noise; the paper's approach and away do not.
@@ -105,7 +105,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=90.0,
         discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *TRANSFER_METHODS, "sac_gsde"),
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *TRANSFER_METHODS, "sac_gsde", "tqc"),
     ),
     # Sparse r_o: the terminal +-100 and the fuel costs. 50 or more: landed (provisional threshold).
     "LunarLanderContinuousSparse-v3": EnvSetup(
@@ -114,7 +114,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=50.0,
         discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS),
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS, "tqc"),
         dense_return=True,
         small_hyperparams={"learning_starts": 2_000},
     ),
@@ -125,7 +125,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=2500.0,
         discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS),
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS, "tqc"),
         small_hyperparams={"learning_starts": 2_000},
     ),
 }
@@ -135,9 +135,10 @@ SUITES: dict[str, dict[str, tuple[str, ...]]] = {
     "random_walk": {"RandomWalk-v0": ENVS["RandomWalk-v0"].methods},
     # Sec. 4.2 alone: MRF_0, MRF_5, MRF_7
     "hungry_thirsty": {"HungryThirsty-v0": ("sac", "mrf_5", "mrf_reg_adv")},
-    # Transfer against the baselines, on every env that has them (Hungry-Thirsty has no potential: no sac_pbrs)
+    # Transfer against the baselines, on every env that has them (Hungry-Thirsty has no potential: no sac_pbrs),
+    # with the tuned single-reward learner of the env's action space: DQN (Discrete) or TQC (Box)
     "transfer": {
-        env_id: tuple(method for method in (*TRANSFER_SUITE_METHODS, "dqn") if method in setup.methods)
+        env_id: tuple(method for method in (*TRANSFER_SUITE_METHODS, "dqn", "tqc") if method in setup.methods)
         for env_id, setup in ENVS.items()
     },
 }
@@ -151,6 +152,7 @@ ALL_METHODS = (
     *HUNGRY_THIRSTY_LISTS,
     "dqn",
     "sac_gsde",
+    "tqc",
 )
 
 
@@ -219,6 +221,8 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
       shaping list (``EnvSetup.component_lists``). The entry as it is, MRF_7, is ``mrf_reg_adv``.
     - ``dqn``: SB3's DQN, ``hyperparams/dqn_original.yml`` (discrete envs).
     - ``sac_gsde``: the zoo's tuned SAC with gSDE, ``hyperparams/sac_gsde.yml`` (Mountain Car).
+    - ``tqc``: sb3-contrib's TQC on ``r_o`` with the zoo's tuned entry of the underlying task,
+      ``hyperparams/tqc_original.yml`` (Box envs).
     """
     setup = ENVS[env_id]
     folder = os.path.join(out, "runs", env_id, method, f"seed{seed}")
@@ -276,6 +280,10 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         spec.algo, spec.conf = "dqn", config_path("dqn_original.yml")
     elif method == "sac_gsde":
         spec.algo, spec.conf = "sac", config_path("sac_gsde.yml")
+    elif method == "tqc":
+        if setup.discrete:
+            raise ValueError(f"tqc needs Box actions, {env_id} has Discrete actions")
+        spec.algo, spec.conf = "tqc", config_path("tqc_original.yml")
     else:
         raise ValueError(f"unknown method {method!r}, expected one of {ALL_METHODS}")
     if setup.dense_return:
