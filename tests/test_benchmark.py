@@ -149,14 +149,14 @@ def test_a_tiny_tqc_run_trains_sb3_contribs_tqc_through_the_zoo(tmp_path):
     from sb3_contrib import TQC
 
     spec = make_run_spec("HopperShaped-v5", "tqc", 0, "small", str(tmp_path))
-    spec.n_timesteps, spec.eval_freq = 300, 150
+    spec.n_timesteps, spec.eval_freq, spec.eval_episodes = 200, 200, 1
     spec.hyperparams |= {"learning_starts": 100, "policy_kwargs": {"net_arch": [16]}}
     assert run_one(spec)[1] == "done"
     model = TQC.load(os.path.join(spec.run_dir, f"{spec.env_id}.zip"), device="cpu")
     assert model.top_quantiles_to_drop_per_net == 5  # the zoo's Hopper entry
-    assert model._n_updates == 200  # one gradient step per env step after learning_starts
+    assert model._n_updates == 100  # one gradient step per env step after learning_starts
     [row] = summarise(group_runs(collect([spec])))
-    assert (row["env"], row["method"], row["seeds"], row["steps"]) == ("HopperShaped-v5", "tqc", 1, 300)
+    assert (row["env"], row["method"], row["seeds"], row["steps"]) == ("HopperShaped-v5", "tqc", 1, 200)
 
 
 def test_hungry_thirsty_runs_the_papers_component_lists(tmp_path):
