@@ -2,6 +2,7 @@
 
 import os
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -12,30 +13,29 @@ from scipy import stats
 from stable_baselines3 import DQN
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_mrf import MRF, benchmark
-from sb3_mrf.benchmark import (
-    BenchmarkDiagnosticsCallback,
-    DenseReturnCallback,
-    EmptyShapingWrapper,
-    RunRecord,
+from sb3_mrf import MRF
+from sb3_mrf.benchmark.aggregation import collect, group_runs, read_archive, summarise, write_raw
+from sb3_mrf.benchmark.methods import (
+    ENVS,
+    SUITES,
     RunSpec,
-    area_under_curve,
-    final_window,
-    git_head,
-    group_runs,
-    iqm_curve_with_ci,
-    iqm_with_ci,
     is_finished,
     make_run_spec,
-    read_archive,
-    relocated,
-    run_all,
-    run_one,
-    solve_fraction,
-    write_raw,
-    write_versions,
+    read_zoo_config,
+    read_zoo_entry,
 )
-from sb3_mrf.wrappers import SHAPING_INFO_KEY, SummedShapingWrapper
+from sb3_mrf.benchmark.records import (
+    RunRecord,
+    area_under_curve,
+    final_window,
+    iqm_curve_with_ci,
+    iqm_with_ci,
+    solve_fraction,
+)
+from sb3_mrf.benchmark.runner import git_head, main, relocated, run_all, run_one, write_versions
+from sb3_mrf.callbacks import BenchmarkDiagnosticsCallback, DenseReturnCallback
+from sb3_mrf.wrappers import SHAPING_INFO_KEY, EmptyShapingWrapper, SummedShapingWrapper
+from sb3_mrf.zoo import config_path
 
 
 def test_iqm_is_the_interquartile_mean_and_its_ci_contains_it():
@@ -100,7 +100,7 @@ def test_methods_map_to_the_shipped_configs():
     assert discrete_sac.algo == "mrf"  # SB3's SAC has no Discrete version: MRF with n = 0
     assert discrete_sac.hyperparams["env_wrapper"] == [
         "sb3_mrf.wrappers.SummedShapingWrapper",
-        "sb3_mrf.benchmark.EmptyShapingWrapper",
+        "sb3_mrf.wrappers.EmptyShapingWrapper",
     ]
     box_sac = make_run_spec("MountainCarContinuousShaped-v0", "sac_pbrs", 0, "small", "out")
     assert (box_sac.algo, os.path.basename(box_sac.conf)) == ("sac", "sac_potential.yml")
@@ -117,14 +117,53 @@ def test_methods_map_to_the_shipped_configs():
     with pytest.raises(ValueError, match="unknown method 'ppo', expected one of"):
         make_run_spec("RandomWalk-v0", "ppo", 0, "small", "out")
     with pytest.raises(ValueError, match="unknown backend 'slurm', expected 'local' or 'ray'"):
-        benchmark.run_all([], backend="slurm")
+        run_all([], backend="slurm")
+    tqc = make_run_spec("LunarLanderContinuousSparse-v3", "tqc", 0, "small", "out")
+    assert (tqc.algo, os.path.basename(tqc.conf)) == ("tqc", "tqc_original.yml")
+    with pytest.raises(ValueError, match="tqc needs Box actions, RandomWalk-v0 has Discrete actions"):
+        make_run_spec("RandomWalk-v0", "tqc", 0, "small", "out")
+
+
+# The zoo's tuned TQC entry that each Box env's tqc_original.yml entry copies: the task under the env's r_o
+TQC_ZOO_ENTRIES = {
+    "MountainCarContinuousShaped-v0": "MountainCarContinuous-v0",
+    "MountainCarContinuous-v0": "MountainCarContinuous-v0",
+    "LunarLanderContinuousSparse-v3": "LunarLanderContinuous-v3",
+    "HopperShaped-v5": "Hopper-v4",
+}
+
+
+def test_the_tqc_baseline_runs_the_zoos_tuned_entries_on_every_box_env():
+    import rl_zoo3
+
+    zoo = read_zoo_config(os.path.join(os.path.dirname(rl_zoo3.__file__), "hyperparams", "tqc.yml"))
+    ours = read_zoo_config(config_path("tqc_original.yml"))
+    box_envs = sorted(env_id for env_id, setup in ENVS.items() if not setup.discrete)
+    assert sorted(ours) == sorted(TQC_ZOO_ENTRIES) == box_envs
+    for env_id, zoo_id in TQC_ZOO_ENTRIES.items():
+        assert ours[env_id] == zoo[zoo_id], env_id
+        assert "tqc" in SUITES["paper"][env_id] and "tqc" in SUITES["transfer"][env_id], env_id
+
+
+def test_a_tiny_tqc_run_trains_sb3_contribs_tqc_through_the_zoo(tmp_path):
+    from sb3_contrib import TQC
+
+    spec = make_run_spec("HopperShaped-v5", "tqc", 0, "small", str(tmp_path))
+    spec.n_timesteps, spec.eval_freq, spec.eval_episodes = 200, 200, 1
+    spec.hyperparams |= {"learning_starts": 100, "policy_kwargs": {"net_arch": [16]}}
+    assert run_one(spec)[1] == "done"
+    model = TQC.load(os.path.join(spec.run_dir, f"{spec.env_id}.zip"), device="cpu")
+    assert model.top_quantiles_to_drop_per_net == 5  # the zoo's Hopper entry
+    assert model._n_updates == 100  # one gradient step per env step after learning_starts
+    [row] = summarise(group_runs(collect([spec])))
+    assert (row["env"], row["method"], row["seeds"], row["steps"]) == ("HopperShaped-v5", "tqc", 1, 200)
 
 
 def test_hungry_thirsty_runs_the_papers_component_lists(tmp_path):
     """Sec. 4.2: MRF_0 is discrete SAC (no component but the target), MRF_5 has r1..r3 and the f = 0 auxiliary."""
     out = str(tmp_path / "bench")
     args = ["--suite", "hungry_thirsty", "--seeds", "1", "--methods", "sac", "mrf_5", "--n-timesteps", "200"]
-    assert benchmark.main([*args, "--out", out]) == 0
+    assert main([*args, "--out", out]) == 0
     names = {
         method: list(
             np.load(os.path.join(out, "runs", "HungryThirsty-v0", method, "seed0", "diagnostics.npz"))[
@@ -159,7 +198,7 @@ TINY_RANDOM_WALK = ["--suite", "random_walk", "--seeds", "1", "--methods", "mrf_
 def tiny_random_walk(tmp_path_factory) -> Path:
     """The ``--out`` of a tiny Random Walk benchmark on the local processes: an MRF run and a DQN run."""
     out = tmp_path_factory.mktemp("bench")
-    assert benchmark.main([*TINY_RANDOM_WALK, "--out", str(out)]) == 0
+    assert main([*TINY_RANDOM_WALK, "--out", str(out)]) == 0
     return out
 
 
@@ -182,7 +221,7 @@ def test_ray_tasks_give_the_runs_of_the_local_processes(tiny_random_walk, tmp_pa
     """The tiny benchmark on a local Ray of 2 CPUs: the same files, curves and diagnostics as the local processes."""
     pytest.importorskip("ray")
     local, on_ray = tiny_random_walk, tmp_path / "ray"
-    assert benchmark.main([*TINY_RANDOM_WALK, "--out", str(on_ray), "--backend", "ray", "--jobs", "2"]) == 0
+    assert main([*TINY_RANDOM_WALK, "--out", str(on_ray), "--backend", "ray", "--jobs", "2"]) == 0
 
     def files(out: Path) -> list[str]:
         return sorted(str(path.relative_to(out)) for path in (out / "runs").rglob("*"))
@@ -192,6 +231,16 @@ def test_ray_tasks_give_the_runs_of_the_local_processes(tiny_random_walk, tmp_pa
     assert sorted(got.files) == sorted(expected.files) and "RandomWalk-v0/mrf_reg/lambda" in got.files
     for key in expected.files:
         np.testing.assert_array_equal(got[key], expected[key], err_msg=key)
+
+
+def test_the_subpackage_runs_as_a_module_with_the_runners_command_line(tmp_path):
+    """``python -m sb3_mrf.benchmark`` runs ``sb3_mrf.benchmark.runner.main`` (the package's ``__main__``)."""
+    args = ["--suite", "random_walk", "--methods", "dqn", "--seeds", "1", "--aggregate-only", "--out", str(tmp_path)]
+    result = subprocess.run(
+        [sys.executable, "-m", "sb3_mrf.benchmark", *args], capture_output=True, text=True, check=False
+    )
+    assert result.returncode == 0, result.stderr
+    assert "no finished runs to aggregate" in result.stdout
 
 
 def test_the_ray_backend_without_ray_says_how_to_install_it(monkeypatch):
@@ -205,7 +254,7 @@ def test_a_relocated_run_writes_all_its_files_under_the_new_folder(tmp_path):
     moved = relocated(spec, str(tmp_path / "scratch"))
     assert moved.run_dir == os.path.join(tmp_path, "scratch", "mrf", "RandomWalk-v0_1")
     [diagnostics] = moved.hyperparams["callback"]
-    assert diagnostics["sb3_mrf.benchmark.BenchmarkDiagnosticsCallback"]["log_path"] == str(
+    assert diagnostics["sb3_mrf.callbacks.BenchmarkDiagnosticsCallback"]["log_path"] == str(
         tmp_path / "scratch" / "diagnostics.npz"
     )
     assert str(tmp_path / "out") not in " ".join(moved.command())
@@ -258,7 +307,7 @@ def test_grouped_runs_are_in_seed_order_and_cut_to_the_shortest():
 def test_the_dense_return_is_tabulated_over_the_seeds_that_have_one(tmp_path):
     runs = {("LunarLanderContinuousSparse-v3", "sac", seed): _mrf_record(seed) for seed in (0, 1, 2)}
     runs[("LunarLanderContinuousSparse-v3", "sac", 3)] = RunRecord(np.array([100, 200]), np.array([0.0, 1.0]))
-    [row] = benchmark.summarise(group_runs(runs))
+    [row] = summarise(group_runs(runs))
     assert (row["seeds"], row["dense_seeds"]) == (4, 3)
     assert row["dense_final_iqm"] == pytest.approx(1.0)  # the IQM of 0, 1, 2
     write_raw(group_runs(runs), str(tmp_path))
@@ -268,17 +317,17 @@ def test_the_dense_return_is_tabulated_over_the_seeds_that_have_one(tmp_path):
 def test_a_clean_clone_adds_seeds_to_the_committed_archive_and_redoes_none(tmp_path, capsys):
     out = str(tmp_path / "bench")
     args = ["--suite", "random_walk", "--methods", "dqn", "--n-timesteps", "200", "--out", out]
-    assert benchmark.main([*args, "--seeds", "1"]) == 0
+    assert main([*args, "--seeds", "1"]) == 0
     first = np.load(os.path.join(out, "raw.npz"))["RandomWalk-v0/dqn/curves"]
     shutil.rmtree(os.path.join(out, "runs"))  # what a clone has: raw.npz, not the ignored run folders
     capsys.readouterr()
-    assert benchmark.main([*args, "--seeds", "2"]) == 0
+    assert main([*args, "--seeds", "2"]) == 0
     assert "2 runs, 1 already finished, 1 to train" in capsys.readouterr().out
     raw = np.load(os.path.join(out, "raw.npz"))
     np.testing.assert_array_equal(raw["RandomWalk-v0/dqn/seeds"], [0, 1])
     np.testing.assert_array_equal(raw["RandomWalk-v0/dqn/curves"][0], first[0])
     # aggregating one seed tabulates that seed and keeps the other in the archive
-    assert benchmark.main([*args, "--seeds", "1", "--first-seed", "1", "--aggregate-only"]) == 0
+    assert main([*args, "--seeds", "1", "--first-seed", "1", "--aggregate-only"]) == 0
     assert "| RandomWalk-v0 | dqn | 1 |" in Path(out, "summary.md").read_text()
     np.testing.assert_array_equal(np.load(os.path.join(out, "raw.npz"))["RandomWalk-v0/dqn/seeds"], [0, 1])
 
@@ -351,8 +400,6 @@ def test_dense_return_callback_scores_r_o_plus_the_shaping(tmp_path):
 
 
 def test_hungry_thirstys_paper_methods_run_the_papers_list_and_transfer_methods_add_novelty():
-    from sb3_mrf.benchmark import read_zoo_entry
-
     entry = read_zoo_entry(
         make_run_spec("HungryThirsty-v0", "mrf_transfer", 0, "small", "out").conf, "HungryThirsty-v0"
     )
