@@ -19,7 +19,10 @@ class ShapingInfoError(ValueError):
 
 
 class MultiRewardReplayBufferSamples(NamedTuple):
-    """SB3's ``ReplayBufferSamples`` fields, plus the shaping rewards ``[batch, n]``."""
+    """
+    SB3's ``ReplayBufferSamples`` fields, plus the shaping rewards ``[batch, n]`` and, when the buffer records them,
+    the episode returns on ``r_o`` ``[batch]`` (NaN where not known; see ``EpisodeReturns``).
+    """
 
     observations: th.Tensor
     actions: th.Tensor
@@ -28,6 +31,7 @@ class MultiRewardReplayBufferSamples(NamedTuple):
     rewards: th.Tensor
     shaping_rewards: th.Tensor
     discounts: th.Tensor | None = None
+    episode_returns: th.Tensor | None = None
 
 
 def shaping_rewards_from_infos(infos: list[dict[str, Any]], n_shaping: int) -> np.ndarray:
@@ -131,6 +135,55 @@ class ComponentReturnNormalizer:
         return np.clip(scaled, -self.clip_reward, self.clip_reward)
 
 
+class EpisodeReturns:
+    """
+    The discounted return on ``r_o`` from every stored step of each episode that ended at a terminal state:
+    ``G_t = sum_k gamma^k r_o(t + k)``, filled in at the terminal step; NaN for the steps of an episode that is
+    still running or was truncated by a time limit (its return is not known), and for overwritten rows.
+
+    :param buffer_size: the buffer's rows
+    :param n_envs: its sub-envs
+    :param discount: ``gamma``
+    """
+
+    def __init__(self, buffer_size: int, n_envs: int, discount: float):
+        self.discount = discount
+        self.returns = np.full((buffer_size, n_envs), np.nan, dtype=np.float32)
+        self.episode_lengths = np.zeros(n_envs, dtype=np.int64)  # stored steps of each sub-env's current episode
+
+    def start_episodes(self) -> None:
+        """Every sub-env starts a new episode (its env was reset): the running episodes' returns stay unknown."""
+        self.episode_lengths[:] = 0
+
+    def record(self, pos: int, rewards: np.ndarray, done: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        """
+        After row ``pos`` was written: at a terminal step, fill in the returns of its episode's stored steps.
+
+        :param rewards: the buffer's ``r_o`` ``[buffer_size, n_envs]``
+        """
+        buffer_size = len(self.returns)
+        self.returns[pos] = np.nan
+        self.episode_lengths = np.minimum(self.episode_lengths + 1, buffer_size)
+        for env in np.flatnonzero(done):
+            if not infos[env].get("TimeLimit.truncated", False):
+                rows = (pos - np.arange(self.episode_lengths[env])) % buffer_size  # the terminal step first
+                discounted = 0.0
+                for row in rows:
+                    discounted = float(rewards[row, env]) + self.discount * discounted
+                    self.returns[row, env] = discounted
+            self.episode_lengths[env] = 0
+
+    def sample(self, batch_inds: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None) -> np.ndarray:
+        """
+        The returns of the sampled rows ``[batch]``; under ``VecNormalize(norm_reward=True)`` divided by its return
+        std, as each reward is (not clipped: a return is not a reward).
+        """
+        returns = self.returns[batch_inds, env_indices]  # [batch]
+        if env is not None and env.norm_reward:
+            returns = returns / np.sqrt(env.ret_rms.var + env.epsilon)
+        return returns.astype(np.float32)
+
+
 class MultiRewardReplayBuffer(ReplayBuffer):
     """
     SB3's ``ReplayBuffer`` that also stores the ``n`` shaping rewards of every transition.
@@ -146,6 +199,8 @@ class MultiRewardReplayBuffer(ReplayBuffer):
     ``shaping_rewards`` are what ``rewards + shaping_rewards`` needs to be the normalised component reward.
 
     :param n_shaping: ``n``, the number of shaping rewards
+    :param return_discount: record each terminated episode's discounted return on ``r_o`` with this ``gamma``
+        (``EpisodeReturns``, for MRF's ``episode_return_bound``); None records none
     (every other parameter is ``ReplayBuffer``'s)
     """
 
@@ -159,6 +214,7 @@ class MultiRewardReplayBuffer(ReplayBuffer):
         optimize_memory_usage: bool = False,
         handle_timeout_termination: bool = True,
         n_shaping: int = 0,
+        return_discount: float | None = None,
     ):
         super().__init__(
             buffer_size,
@@ -172,6 +228,9 @@ class MultiRewardReplayBuffer(ReplayBuffer):
         self.n_shaping = n_shaping
         self.shaping_rewards = np.zeros((self.buffer_size, self.n_envs, n_shaping), dtype=np.float32)
         self.component_returns: ComponentReturnNormalizer | None = None
+        self.episode_returns = (
+            None if return_discount is None else EpisodeReturns(self.buffer_size, self.n_envs, return_discount)
+        )
 
     def normalize_components_with(
         self, vec_normalize: VecNormalize, shaping_names: Sequence[str], reset_returns: bool = True
@@ -204,7 +263,10 @@ class MultiRewardReplayBuffer(ReplayBuffer):
         self.shaping_rewards[self.pos] = shaping_rewards
         if self.component_returns is not None:
             self.component_returns.update(reward, shaping_rewards, done)
+        pos = self.pos
         super().add(obs, next_obs, action, reward, done, infos)
+        if self.episode_returns is not None:
+            self.episode_returns.record(pos, self.rewards, np.asarray(done, dtype=bool), infos)
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> MultiRewardReplayBufferSamples:
         # The parent draws the env index inside `_get_samples`; the shaping rewards need the same one,
@@ -224,8 +286,18 @@ class MultiRewardReplayBuffer(ReplayBuffer):
             self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env),
         )
         return MultiRewardReplayBufferSamples(
-            *tuple(map(self.to_torch, data)), self._sample_shaping_rewards(batch_inds, env_indices, env)
+            *tuple(map(self.to_torch, data)),
+            self._sample_shaping_rewards(batch_inds, env_indices, env),
+            episode_returns=self._sample_episode_returns(batch_inds, env_indices, env),
         )
+
+    def _sample_episode_returns(
+        self, batch_inds: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None
+    ) -> th.Tensor | None:
+        """The sampled rows' episode returns ``[batch]`` (NaN where not known), or None when none are recorded."""
+        if self.episode_returns is None:
+            return None
+        return self.to_torch(self.episode_returns.sample(batch_inds, env_indices, env))
 
     def _sample_shaping_rewards(
         self, batch_inds: np.ndarray, env_indices: np.ndarray, env: VecNormalize | None
@@ -266,4 +338,8 @@ class MultiRewardDictReplayBuffer(MultiRewardReplayBuffer, DictReplayBuffer):
         np.random.set_state(random_state)
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
         shaping_rewards = self._sample_shaping_rewards(batch_inds, env_indices, env)
-        return MultiRewardReplayBufferSamples(**samples._asdict(), shaping_rewards=shaping_rewards)
+        return MultiRewardReplayBufferSamples(
+            **samples._asdict(),
+            shaping_rewards=shaping_rewards,
+            episode_returns=self._sample_episode_returns(batch_inds, env_indices, env),
+        )

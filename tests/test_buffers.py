@@ -314,3 +314,47 @@ def test_sampling_with_a_reward_normalising_env_needs_the_component_statistics()
     add_steps(buffer, range(4))
     with pytest.raises(ValueError, match=r"call buffer.normalize_components_with\(vec_normalize, shaping_names\)"):
         buffer.sample(4, env=normalised_pendulum())
+
+
+def discounted(rewards: list[float], gamma: float) -> list[float]:
+    """``G_t = r_t + gamma G_{t+1}`` for every step, by hand."""
+    returns, running = [], 0.0
+    for reward in reversed(rewards):
+        running = reward + gamma * running
+        returns.append(running)
+    return returns[::-1]
+
+
+def test_episode_returns_are_filled_in_at_a_terminal_step_and_stay_unknown_after_a_truncation():
+    buffer = make_buffer(n_envs=2, return_discount=0.5, handle_timeout_termination=True)
+    add_steps(buffer, range(0, 3), terminal=frozenset({2}))  # one episode of 3 steps, ended at a terminal state
+    add_steps(buffer, range(3, 5), truncated=frozenset({4}))  # one of 2 steps, cut by a time limit
+    add_steps(buffer, range(5, 7))  # one still running
+    returns = buffer.episode_returns.returns  # [buffer_size, n_envs]
+    for env in range(2):
+        rewards = [float(transition_reward(step, 2)[env]) for step in range(3)]
+        np.testing.assert_allclose(returns[:3, env], discounted(rewards, 0.5), rtol=1e-6)
+    assert np.isnan(returns[3:7]).all()
+    samples = buffer._get_samples(np.array([0, 1, 2, 4, 6]))
+    assert np.isnan(samples.episode_returns[3:].numpy()).all()
+    assert np.isfinite(samples.episode_returns[:3].numpy()).all()
+
+
+def test_an_overwritten_row_loses_its_episode_return_and_a_long_episode_fills_only_the_rows_it_still_has():
+    buffer = make_buffer(buffer_size=4, return_discount=1.0)
+    add_steps(buffer, range(0, 2), terminal=frozenset({1}))
+    assert np.isfinite(buffer.episode_returns.returns[:2, 0]).all()
+    add_steps(buffer, range(2, 5))  # row 0 is overwritten by step 4, of an episode still running
+    assert np.isnan(buffer.episode_returns.returns[0, 0]) and np.isfinite(buffer.episode_returns.returns[1, 0])
+    add_steps(buffer, range(5, 7), terminal=frozenset({6}))  # steps 2-6: 5 steps, 4 rows kept
+    kept = [3, 4, 5, 6]  # steps in rows 3, 0, 1, 2
+    rows = [step % 4 for step in kept]
+    expected = discounted([float(transition_reward(step, 1)[0]) for step in range(2, 7)], 1.0)[1:]
+    np.testing.assert_allclose(buffer.episode_returns.returns[rows, 0], expected)
+
+
+def test_without_a_return_discount_no_episode_returns_are_kept():
+    buffer = make_buffer()
+    add_steps(buffer, range(3), terminal=frozenset({2}))
+    assert buffer.episode_returns is None
+    assert buffer._get_samples(np.array([0, 1])).episode_returns is None

@@ -119,8 +119,8 @@ def test_discrete_critic_targets_are_r_o_plus_each_components_shaping_and_its_ow
     data = hand_built_batch(model)
     features = model.policy.features(data.observations)
     next_features = model.policy.features(data.next_observations, critic=model.critic_target)
-    loss, diversity = model._critic_loss(data, features.critic, next_features, ent_coef)
-    assert diversity is None
+    loss, logged = model._critic_loss(data, features.critic, next_features, ent_coef)
+    assert logged == {}
 
     with th.no_grad():
         next_log_probs = model.actor(next_features.actor)  # [C, B, n]
@@ -170,10 +170,10 @@ def test_the_edac_term_enters_the_critic_loss_scaled_by_its_coefficient():
         model = make_model(env, critic_diversity_coef=coefficient, policy_kwargs=dict(n_critics=3))
         features = model.policy.features(data.observations)
         th.manual_seed(0)  # the bootstrap's samples
-        loss, diversity = model._critic_loss(
+        loss, logged = model._critic_loss(
             data, features.critic, model.policy.features(data.next_observations, critic=model.critic_target), th.ones(3)
         )
-        return loss.item(), None if diversity is None else diversity.item()
+        return loss.item(), logged["critic_diversity"].item() if "critic_diversity" in logged else None
 
     plain, _ = critic_loss(0.0)
     with_edac, diversity = critic_loss(0.25)

@@ -82,6 +82,7 @@ NON_DEFAULTS: dict[str, Any] = dict(
     behaviour="scheduled",
     behaviour_kwargs=dict(segment_length=7),
     target_bootstrap="best",
+    episode_return_bound=True,
     original_reward_auxiliary=True,
     critic_diversity_coef=0.1,
     stats_window_size=7,

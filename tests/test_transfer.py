@@ -1,5 +1,6 @@
 """Transfer beyond Eq. 8: critic-guided distillation and scheduled behaviour (docs/mrf.md, "Transfer")."""
 
+import csv
 from typing import Any
 
 import gymnasium as gym
@@ -10,6 +11,7 @@ from gymnasium import spaces
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from stable_baselines3.common.logger import configure
 
 from sb3_mrf import MRF, ShapingRewardWrapper
 from sb3_mrf.mrf.mrf import GaussianOutputs
@@ -339,6 +341,38 @@ def test_learning_with_each_target_bootstrap_on_box_actions(target_bootstrap):
     env = ShapingRewardWrapper(gym.make("Pendulum-v1"), {"a": _zero, "b": _zero})
     model = MRF("MlpPolicy", env, transfer="guided", target_bootstrap=target_bootstrap, seed=0, **TINY).learn(80)
     assert np.isfinite(model.fusion_stats["guided_fraction"])
+
+
+def test_the_episode_return_bound_raises_the_target_only_where_the_known_return_is_higher():
+    target_q = th.tensor([1.0, 1.0, 1.0, -2.0])
+    episode_returns = th.tensor([3.0, 0.5, float("nan"), -1.0])  # higher, lower, unknown, higher
+    bounded, raised_fraction = MRF._episode_return_bound(target_q, episode_returns)
+    th.testing.assert_close(bounded, th.tensor([3.0, 1.0, 1.0, -1.0]))
+    assert raised_fraction.item() == pytest.approx(0.5)
+
+
+def test_learning_with_the_episode_return_bound_keeps_random_walks_goal_returns_and_logs_the_raised_share(tmp_path):
+    model = MRF("MlpPolicy", "RandomWalk-v0", episode_return_bound=True, gamma=0.9, seed=0, **TINY)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(400, log_interval=1)
+    buffer = model.replay_buffer
+    rewards, returns = buffer.rewards[: buffer.pos, 0], buffer.episode_returns.returns[: buffer.pos, 0]
+    episode_ends = np.flatnonzero(buffer.dones[: buffer.pos, 0])  # terminal or truncated
+    terminal_ends = np.flatnonzero(buffer.dones[: buffer.pos, 0] * (1 - buffer.timeouts[: buffer.pos, 0]))
+    assert len(terminal_ends) > 0, "no episode of the tiny run ended at a terminal state"
+    last_end = terminal_ends[-1]
+    earlier_ends = episode_ends[episode_ends < last_end]
+    start = earlier_ends[-1] + 1 if len(earlier_ends) > 0 else 0
+    expected, running = [], 0.0
+    for reward in rewards[start : last_end + 1][::-1]:
+        running = float(reward) + 0.9 * running
+        expected.append(running)
+    np.testing.assert_allclose(returns[start : last_end + 1], expected[::-1], rtol=1e-5)
+    assert np.isnan(returns[last_end + 1 :]).all()  # the episode still running
+    with open(tmp_path / "progress.csv") as progress:
+        shares = [row["train/return_bound_fraction"] for row in csv.DictReader(progress)]
+    shares = [float(share) for share in shares if share]
+    assert shares and all(0.0 <= share <= 1.0 for share in shares)
 
 
 # ------------------------------------------------------------------- the shaping report

@@ -217,6 +217,9 @@ class MRF(OffPolicyAlgorithm):
     :param target_bootstrap: the target critic's bootstrap in Eq. 6: ``"own"``, SAC's ``pi_o``'s soft value, or
         ``"best"``, the best of that and ``Q_o`` at each auxiliary policy's mode, so that ``Q_o`` learns the value of
         what an auxiliary policy reaches (beyond the paper, see ``docs/mrf.md``, "Transfer")
+    :param episode_return_bound: raise the target critic's Eq. 6 target to the discounted return on ``r_o`` that the
+        stored episode collected from that step, where the episode ended at a terminal state (beyond the paper:
+        the lower bound of self-imitation learning, see ``docs/mrf.md``, "Transfer")
     :param original_reward_auxiliary: add one auxiliary component with ``f = 0`` (a second learner of ``r_o``,
         paper Sec. 4.2) that ``pi_o`` can polarise onto
     :param critic_diversity_coef: ``eta`` of EDAC's ensemble-diversity term (An et al. 2021) in the critic
@@ -271,6 +274,7 @@ class MRF(OffPolicyAlgorithm):
         behaviour: str = "target",
         behaviour_kwargs: dict[str, Any] | None = None,
         target_bootstrap: str = "own",
+        episode_return_bound: bool = False,
         original_reward_auxiliary: bool = False,
         critic_diversity_coef: float = 0.0,
         stats_window_size: int = 100,
@@ -345,6 +349,7 @@ class MRF(OffPolicyAlgorithm):
         self.behaviour = behaviour
         self.behaviour_kwargs = dict(behaviour_kwargs or {})
         self.target_bootstrap = target_bootstrap
+        self.episode_return_bound = episode_return_bound
         # Built by `_setup_model`; a loaded model keeps the one it was saved with.
         self.behaviour_schedule: BehaviourSchedule | None = None
         self.original_reward_auxiliary = original_reward_auxiliary
@@ -431,6 +436,8 @@ class MRF(OffPolicyAlgorithm):
             dict_observations = isinstance(self.observation_space, spaces.Dict)
             self.replay_buffer_class = MultiRewardDictReplayBuffer if dict_observations else MultiRewardReplayBuffer
         self.replay_buffer_kwargs["n_shaping"] = len(self.shaping_names)
+        if self.episode_return_bound:
+            self.replay_buffer_kwargs["return_discount"] = self.gamma
         self.policy_kwargs["n_auxiliary"] = self.n_auxiliary
         super()._setup_model()
         self._create_aliases()
@@ -529,7 +536,11 @@ class MRF(OffPolicyAlgorithm):
         tb_log_name: str = "run",
         progress_bar: bool = False,
     ) -> tuple[int, BaseCallback]:
+        env_resets = reset_num_timesteps or self._last_obs is None  # SB3's condition for resetting the env
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        episode_returns = getattr(self.replay_buffer, "episode_returns", None)
+        if env_resets and episode_returns is not None:
+            episode_returns.start_episodes()  # the running episodes will not end: their returns stay unknown
         if self._vec_normalize_env is not None and self._vec_normalize_env.norm_reward:
             self.replay_buffer.normalize_components_with(
                 self._vec_normalize_env, self.shaping_names, reset_num_timesteps
@@ -621,9 +632,13 @@ class MRF(OffPolicyAlgorithm):
         the target component bootstraps from the best of ``pi_o``'s soft value and ``Qbar_o`` at each auxiliary
         policy's mode (``_best_policy_bootstrap``).
 
+        With ``episode_return_bound``, the target component's ``y_o`` is at least the stored episode's return from
+        that step, where it is known (``_episode_return_bound``).
+
         :param features: the critics' features of the observations ``[B, F_q]``
         :param next_features: the next observations' features, the critics' part from the target critics
-        :return: the critic loss, and the diversity term when it is on
+        :return: the critic loss, and what to log: the diversity term when it is on, and the share of states whose
+            target the episode return raised when that bound is on
         """
         n_comp, n_crit = self.policy.n_components, self.policy.n_critics
         with th.no_grad():
@@ -631,6 +646,11 @@ class MRF(OffPolicyAlgorithm):
             if self.target_bootstrap == "best" and self.n_auxiliary > 0:
                 next_soft_values[-1] = self._best_policy_bootstrap(next_features, next_outputs, next_soft_values[-1])
             target_q = self._component_rewards(data) + (1 - data.dones.T) * self.gamma * next_soft_values  # [C, B]
+            logged: dict[str, th.Tensor] = {}
+            if data.episode_returns is not None:
+                target_q[-1], logged["return_bound_fraction"] = self._episode_return_bound(
+                    target_q[-1], data.episode_returns
+                )
 
         actions = data.actions  # [B, A] (Discrete: the action index [B, 1])
         if self.policy.discrete:
@@ -645,9 +665,28 @@ class MRF(OffPolicyAlgorithm):
         # SB3's 0.5 * sum over critics of the MSE, summed over components too.
         critic_loss = 0.5 * (current_q - target_q.unsqueeze(1)).pow(2).mean(dim=2).sum()
         if self.critic_diversity_coef == 0:
-            return critic_loss, None
-        diversity = self._ensemble_diversity(current_q, actions)
-        return critic_loss + self.critic_diversity_coef * diversity, diversity
+            return critic_loss, logged
+        logged["critic_diversity"] = diversity = self._ensemble_diversity(current_q, actions)
+        return critic_loss + self.critic_diversity_coef * diversity, logged
+
+    @staticmethod
+    def _episode_return_bound(target_q: th.Tensor, episode_returns: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """
+        ``max(y_o, G)`` where the episode return ``G`` is known, ``y_o`` elsewhere, and the share of states it raised
+        (beyond the paper: the lower bound of self-imitation learning, Oh et al. 2018).
+
+        ``G``, the discounted return on ``r_o`` that the stored episode collected from ``(s, a)`` on to its terminal
+        state, is what one policy did get from there: a lower bound of the optimal value, if not of ``pi_o``'s.
+        SAC's bootstrap moves a goal's value back one step per target update, so on Mountain Car, whose goal
+        episodes last a few hundred steps, ``Q_o`` took most of 20k steps to value what an auxiliary policy reached
+        by 8k; with the bound, every step of a goal episode is valued by its return as soon as the episode ends.
+
+        :param target_q: ``y_o`` ``[B]``
+        :param episode_returns: ``G`` ``[B]``, NaN where the episode did not end at a terminal state (yet)
+        :return: the bounded target ``[B]`` and the share of states where ``G > y_o`` ``[]``
+        """
+        raised = episode_returns > target_q  # [B], False where G is NaN
+        return th.where(raised, episode_returns, target_q), raised.float().mean()
 
     def _best_policy_bootstrap(
         self, next_features: Features, next_outputs: PolicyOutputs, target_soft_value: th.Tensor
@@ -994,14 +1033,14 @@ class MRF(OffPolicyAlgorithm):
                 next_features = self.policy.features(data.next_observations, critic=self.critic_target)
 
             # 1. Critics of every component, and the critics' features extractor.
-            critic_loss, diversity = self._critic_loss(data, features.critic, next_features, ent_coef)
+            critic_loss, critic_logged = self._critic_loss(data, features.critic, next_features, ent_coef)
             self._check_finite("critic", critic_loss, data, gradient_step)
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
             losses["critic_loss"].append(critic_loss.item())
-            if diversity is not None:
-                losses["critic_diversity"].append(diversity.item())
+            for key, value in critic_logged.items():
+                losses[key].append(value.item())
 
             # 2-4. Auxiliary policies (and their features extractor), lambda calculator and target policy; the
             # critics are constants, their features too (the critic loss's backward has spent their graph).
