@@ -56,7 +56,7 @@ HUNGRY_THIRSTY_LISTS = {"mrf_5": {"distance_shaping": False}}
 # Transfer beyond Eq. 8 (docs/mrf.md, "Transfer"): mrf.yml's entry under the paper's bound (kl_coef 1), with
 # critic-guided distillation and scheduled behaviour each on or off. mrf_paper is the paper's method as it is;
 # mrf_transfer has both; mrf_transfer_best adds the target critic's best-policy bootstrap.
-TRANSFER_METHODS: dict[str, dict[str, str]] = {
+TRANSFER_METHODS: dict[str, dict[str, Any]] = {
     "mrf_paper": {"transfer": "paper", "behaviour": "target", "target_bootstrap": "own"},
     "mrf_guided": {"transfer": "guided", "behaviour": "target", "target_bootstrap": "own"},
     "mrf_scheduled": {"transfer": "paper", "behaviour": "scheduled", "target_bootstrap": "own"},
@@ -65,6 +65,15 @@ TRANSFER_METHODS: dict[str, dict[str, str]] = {
 }
 # What answers "does transfer beat the baselines": the three SAC baselines, the paper, and both mechanisms.
 TRANSFER_SUITE_METHODS = ("sac", "sac_rs", "sac_pbrs", "mrf_paper", "mrf_transfer")
+# +100 at the goal minus 0.1 a^2: 90 or more is a goal reached at a small energy cost (MRF's target in 20k steps).
+MOUNTAIN_CAR = EnvSetup(
+    budgets={"small": 20_000, "full": 50_000},
+    eval_freq={"small": 2_000, "full": 5_000},
+    eval_episodes=5,
+    solve_threshold=90.0,
+    discrete=False,
+    methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *TRANSFER_METHODS, "sac_gsde", "tqc"),
+)
 ENVS: dict[str, EnvSetup] = {
     # Goal: +100 at S_G, -0.1 per step, so any return above 90 reached the goal (the best is 99.8).
     "RandomWalk-v0": EnvSetup(
@@ -88,25 +97,11 @@ ENVS: dict[str, EnvSetup] = {
         component_lists=HUNGRY_THIRSTY_LISTS,
         paper_list_hyperparams={"env_wrapper": None},
     ),
-    # +100 at the goal minus 0.1 a^2: 90 or more is a goal reached at a small energy cost (MRF's target in 20k steps).
-    "MountainCarContinuousShaped-v0": EnvSetup(
-        budgets={"small": 20_000, "full": 50_000},
-        eval_freq={"small": 2_000, "full": 5_000},
-        eval_episodes=5,
-        solve_threshold=90.0,
-        discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *TRANSFER_METHODS, "sac_gsde", "tqc"),
-    ),
-    # The same task with the zoo's standard id and the speed and approach shaping of sb3_mrf.shaping_sets:
-    # the speed term's own policy reaches the goal without exploration noise; the paper's approach and away do not.
-    "MountainCarContinuous-v0": EnvSetup(
-        budgets={"small": 20_000, "full": 50_000},
-        eval_freq={"small": 2_000, "full": 5_000},
-        eval_episodes=5,
-        solve_threshold=90.0,
-        discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *TRANSFER_METHODS, "sac_gsde", "tqc"),
-    ),
+    # The paper's task and shaping (approach and the adverse away) and the zoo's standard id with the speed and
+    # approach shaping of sb3_mrf.shaping_sets (the speed term's own policy reaches the goal without exploration
+    # noise; the paper's approach and away do not): one setup.
+    "MountainCarContinuousShaped-v0": MOUNTAIN_CAR,
+    "MountainCarContinuous-v0": MOUNTAIN_CAR,
     # Sparse r_o: the terminal +-100 and the fuel costs. 50 or more: landed (provisional threshold).
     "LunarLanderContinuousSparse-v3": EnvSetup(
         budgets={"small": 20_000, "full": 500_000},
