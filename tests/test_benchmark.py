@@ -18,6 +18,7 @@ from sb3_mrf.benchmark.aggregation import collect, group_runs, read_archive, sum
 from sb3_mrf.benchmark.methods import (
     ENVS,
     SUITES,
+    TRANSFER_METHODS,
     RunSpec,
     is_finished,
     make_run_spec,
@@ -397,6 +398,15 @@ def test_dense_return_callback_scores_r_o_plus_the_shaping(tmp_path):
         expected += r_o + env.unwrapped.state
         done = terminated or truncated
     assert dense["results"][-1, 0] == pytest.approx(expected, abs=1e-4)
+
+
+@pytest.mark.parametrize("method", sorted(TRANSFER_METHODS))
+def test_each_transfer_method_is_a_valid_mrf_configuration(method):
+    spec = make_run_spec("RandomWalk-v0", method, 0, "small", "out")
+    options = {key: value for key, value in spec.hyperparams.items() if key != "callback"}
+    model = MRF("MlpPolicy", "RandomWalk-v0", policy_kwargs=dict(net_arch=[8]), **options)
+    for key, value in TRANSFER_METHODS[method].items():
+        assert getattr(model, key) == value, (method, key)
 
 
 def test_hungry_thirstys_paper_methods_run_the_papers_list_and_transfer_methods_add_novelty():

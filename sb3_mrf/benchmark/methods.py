@@ -55,16 +55,25 @@ PAPER_BOUND_METHOD = "mrf_reg_kl1"
 HUNGRY_THIRSTY_LISTS = {"mrf_5": {"distance_shaping": False}}
 # Transfer beyond Eq. 8 (docs/mrf.md, "Transfer"): mrf.yml's entry under the paper's bound (kl_coef 1), with
 # critic-guided distillation and scheduled behaviour each on or off. mrf_paper is the paper's method as it is;
-# mrf_transfer has both; mrf_transfer_best adds the target critic's best-policy bootstrap.
+# mrf_transfer has both; mrf_transfer_best adds the target critic's best-policy bootstrap, mrf_transfer_ret the
+# episode-return bound, and mrf_transfer_ret_pref that and the schedule's preferred share.
 TRANSFER_METHODS: dict[str, dict[str, Any]] = {
     "mrf_paper": {"transfer": "paper", "behaviour": "target", "target_bootstrap": "own"},
     "mrf_guided": {"transfer": "guided", "behaviour": "target", "target_bootstrap": "own"},
     "mrf_scheduled": {"transfer": "paper", "behaviour": "scheduled", "target_bootstrap": "own"},
     "mrf_transfer": {"transfer": "guided", "behaviour": "scheduled", "target_bootstrap": "own"},
     "mrf_transfer_best": {"transfer": "guided", "behaviour": "scheduled", "target_bootstrap": "best"},
+    "mrf_transfer_ret": {"transfer": "guided", "behaviour": "scheduled", "episode_return_bound": True},
+    "mrf_transfer_ret_pref": {
+        "transfer": "guided",
+        "behaviour": "scheduled",
+        "episode_return_bound": True,
+        "behaviour_kwargs": {"preferred_share": 0.5},
+    },
 }
-# What answers "does transfer beat the baselines": the three SAC baselines, the paper, and both mechanisms.
-TRANSFER_SUITE_METHODS = ("sac", "sac_rs", "sac_pbrs", "mrf_paper", "mrf_transfer")
+# What answers "does transfer beat the baselines": the three SAC baselines, the paper, both mechanisms, and both
+# with the episode-return bound.
+TRANSFER_SUITE_METHODS = ("sac", "sac_rs", "sac_pbrs", "mrf_paper", "mrf_transfer", "mrf_transfer_ret")
 # +100 at the goal minus 0.1 a^2: 90 or more is a goal reached at a small energy cost (MRF's target in 20k steps).
 MOUNTAIN_CAR = EnvSetup(
     budgets={"small": 20_000, "full": 50_000},
