@@ -216,10 +216,22 @@ def test_a_segment_lasts_its_length_or_until_the_episode_ends():
     assert schedule.acting_steps.sum() == 6
 
 
+def test_an_auxiliary_acts_its_own_segment_length_and_pi_o_the_shorter_one():
+    schedule = BehaviourSchedule(1000, 1, segment_length=2, auxiliary_segment_length=5, seed=1)
+    schedule.choose(np.arange(1000), np.zeros((2, 1000)), progress_remaining=1.0)
+    assert 0 < (schedule.acting == 0).sum() < 1000  # both components drawn
+    assert set(schedule.steps_left[schedule.acting == 0].tolist()) == {5}  # the auxiliary
+    assert set(schedule.steps_left[schedule.acting == 1].tolist()) == {2}  # pi_o
+    # An episode's end still ends an auxiliary's segment.
+    schedule.record_step(np.ones(1000, dtype=bool))
+    assert len(schedule.segment_starts()) == 1000
+
+
 @pytest.mark.parametrize(
     "kwargs, message",
     [
         (dict(segment_length=0), "segment_length must be at least 1"),
+        (dict(auxiliary_segment_length=0), "auxiliary_segment_length must be at least 1"),
         (dict(initial_share=1.0), "initial_share must lie in"),
         (dict(initial_share=0.2, final_share=0.3), "must not exceed initial_share"),
         (dict(anneal_fraction=0.0), "anneal_fraction must lie in"),

@@ -72,7 +72,8 @@ class BehaviourSchedule:
     """
     Which policy acts in each sub-env: ``pi_o`` or an auxiliary policy, chosen afresh every segment.
 
-    A segment is ``segment_length`` steps, or the rest of an episode. At a segment's start the auxiliaries
+    A segment is ``segment_length`` steps (``auxiliary_segment_length`` when an auxiliary acts it), or the rest of
+    an episode. At a segment's start the auxiliaries
     together get the share ``auxiliary_share(progress)``, annealed linearly from ``initial_share`` to
     ``final_share`` over the first ``anneal_fraction`` of training; ``pi_o`` keeps the rest, at least
     ``1 - initial_share``. Within the auxiliaries' share, ``greedy_fraction`` goes to the auxiliary whose action
@@ -90,6 +91,9 @@ class BehaviourSchedule:
     :param n_envs: sub-envs
     :param n_auxiliary: ``m``
     :param segment_length: steps per segment
+    :param auxiliary_segment_length: steps per segment that an auxiliary acts (None: ``segment_length``). Longer
+        than the episodes, an auxiliary chosen mid-episode acts to the episode's end: in a sparse task a goal
+        needs one policy's steps in a row, and ``pi_o``'s segments still start every episode.
     :param initial_share: the auxiliaries' share at the start of training
     :param final_share: their share after annealing
     :param anneal_fraction: the fraction of training over which the share anneals
@@ -106,6 +110,7 @@ class BehaviourSchedule:
         n_envs: int,
         n_auxiliary: int,
         segment_length: int = 100,
+        auxiliary_segment_length: int | None = None,
         initial_share: float = 0.5,
         final_share: float = 0.1,
         anneal_fraction: float = 0.5,
@@ -114,8 +119,12 @@ class BehaviourSchedule:
         preference_margin: float = 0.01,
         seed: int | None = None,
     ):
-        if segment_length < 1:
-            raise ValueError(f"segment_length must be at least 1 step, got {segment_length}")
+        if auxiliary_segment_length is None:
+            auxiliary_segment_length = segment_length
+        lengths = {"segment_length": segment_length, "auxiliary_segment_length": auxiliary_segment_length}
+        for name, length in lengths.items():
+            if length < 1:
+                raise ValueError(f"{name} must be at least 1 step, got {length}")
         shares = (("initial_share", initial_share), ("final_share", final_share), ("preferred_share", preferred_share))
         for name, value in shares:
             if not 0.0 <= value < 1.0:
@@ -129,7 +138,7 @@ class BehaviourSchedule:
         if preference_margin < 0.0:
             raise ValueError(f"preference_margin must be at least 0, got {preference_margin}")
         self.n_auxiliary = n_auxiliary
-        self.segment_length = segment_length
+        self.segment_length, self.auxiliary_segment_length = segment_length, auxiliary_segment_length
         self.initial_share, self.final_share = initial_share, final_share
         self.anneal_fraction, self.greedy_fraction = anneal_fraction, greedy_fraction
         self.preferred_share, self.preference_margin = preferred_share, preference_margin
@@ -179,7 +188,8 @@ class BehaviourSchedule:
         probabilities = self.choice_probabilities(ratings, progress_remaining)  # [E, C]
         draws = self.rng.random((len(envs), 1))
         self.acting[envs] = (draws > probabilities.cumsum(axis=1)).sum(axis=1).clip(max=self.n_auxiliary)
-        self.steps_left[envs] = self.segment_length
+        chosen = self.acting[envs]
+        self.steps_left[envs] = np.where(chosen == self.n_auxiliary, self.segment_length, self.auxiliary_segment_length)
 
     def record_step(self, dones: np.ndarray) -> None:
         """Count one step of every sub-env; an episode's end also ends its segment."""
