@@ -16,6 +16,7 @@ from stable_baselines3.common.logger import configure
 from sb3_mrf import MRF, ShapingRewardWrapper
 from sb3_mrf.mrf.mrf import GaussianOutputs
 from sb3_mrf.mrf.policies import Features
+from sb3_mrf.mrf.report import verdict
 from sb3_mrf.mrf.transfer import BehaviourSchedule, critic_guidance, guided_distillation_loss
 
 TINY = dict(policy_kwargs=dict(net_arch=[32]), learning_starts=20, batch_size=32, buffer_size=2_000)
@@ -391,14 +392,21 @@ def test_learning_with_the_episode_return_bound_keeps_random_walks_goal_returns_
 
 
 def test_verdict_thresholds():
-    from sb3_mrf.mrf.report import verdict
-
     assert verdict(preferred=0.5, guide_share=0.5, similarity=-0.5) == "adverse"
     assert verdict(preferred=0.06, guide_share=0.0, similarity=0.0) == "helpful"
     assert verdict(preferred=0.0, guide_share=0.06, similarity=0.0) == "helpful"
     assert verdict(preferred=0.0, guide_share=0.0, similarity=0.3) == "helpful"
     assert verdict(preferred=0.0, guide_share=0.0, similarity=0.1) == "unused"
     assert verdict(preferred=0.0, guide_share=0.0, similarity=float("nan")) == "unused"
+
+
+def test_a_term_whose_policy_scores_as_pi_o_does_is_not_called_adverse_for_its_similarity():
+    # Mountain Car's approach on a solved seed: 93.3 on r_o beside pi_o's 96.1, similarity -0.31.
+    assert verdict(0.0, 0.0, -0.31, return_on_r_o=93.3, target_return=96.1) == "unused"
+    assert verdict(0.0, 0.0, -0.31, return_on_r_o=80.0, target_return=96.1) == "adverse"  # 10% below: adverse
+    assert verdict(0.0, 0.0, -0.31, return_on_r_o=-1.0, target_return=99.8) == "adverse"  # Random Walk's away
+    assert verdict(0.0, 0.0, -0.31, return_on_r_o=-5.0, target_return=-4.6) == "unused"  # within 10% of a loss
+    assert verdict(0.0, 0.0, -0.31, return_on_r_o=float("nan"), target_return=96.1) == "adverse"  # not evaluated
 
 
 def test_random_walks_shaping_report_calls_away_adverse_and_approach_helpful(capsys):

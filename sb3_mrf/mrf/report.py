@@ -14,8 +14,11 @@ from sb3_mrf.mrf.transfer import critic_guidance
 if TYPE_CHECKING:
     from sb3_mrf.mrf.mrf import MRF
 
-# A term is "adverse" when its critic's action gradient points against Q_o's: mean cosine at most this.
+# A term is "adverse" when its critic's action gradient points against Q_o's: mean cosine at most this, unless
+# its own policy scores on r_o within RETURN_TOLERANCE (relative) of pi_o's. Once pi_o solves a task no state
+# prefers a term, and a local disagreement of critics does not make a term whose policy also solves it adverse.
 ADVERSE_SIMILARITY = -0.2
+RETURN_TOLERANCE = 0.1
 # A term is "helpful" when not adverse and Q_o prefers its action to pi_o's, or its policy guided pi_o, on at
 # least this share of states, or when its critic's action gradient agrees with Q_o's: mean cosine at least
 # HELPFUL_SIMILARITY. Anything else is "unused": it neither pulls against r_o nor adds anything pi_o uses.
@@ -75,9 +78,20 @@ def evaluate_components(model: "MRF", eval_env: GymEnv, n_eval_episodes: int = 5
     return {name: float(value) for name, value in returns.items()}
 
 
-def verdict(preferred: float, guide_share: float, similarity: float) -> str:
-    """``"adverse"``, ``"helpful"`` or ``"unused"``, by the thresholds above (NaN similarity: not adverse)."""
-    if similarity <= ADVERSE_SIMILARITY:
+def verdict(
+    preferred: float,
+    guide_share: float,
+    similarity: float,
+    return_on_r_o: float = math.nan,
+    target_return: float = math.nan,
+) -> str:
+    """
+    ``"adverse"``, ``"helpful"`` or ``"unused"``, by the thresholds above.
+
+    NaN similarity is not adverse; NaN returns (not evaluated) leave the similarity to decide.
+    """
+    scores_as_pi_o = return_on_r_o >= target_return - RETURN_TOLERANCE * abs(target_return)  # False on NaN
+    if similarity <= ADVERSE_SIMILARITY and not scores_as_pi_o:
         return "adverse"
     if max(preferred, guide_share) >= HELPFUL_SHARE or similarity >= HELPFUL_SIMILARITY:
         return "helpful"
@@ -110,17 +124,21 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
     acting = schedule.acting_shares()[:-1] if schedule is not None else np.zeros(n_aux)
     guidance = stats.get("guide_share", np.zeros(n_aux))
     preferred = preferred_shares(model) if model.replay_buffer.size() > 0 else nan
-    rows = tuple(
-        ShapingTermReport(
+    similarity = stats.get("similarity", nan)
+    target_return = float(returns.get("target", math.nan))
+    rows = []
+    for i, name in enumerate(model.auxiliary_names):
+        return_on_r_o = float(returns.get(name, math.nan))
+        measured = (float(preferred[i]), float(guidance[i]), float(similarity[i]))
+        row = ShapingTermReport(
             name=name,
-            return_on_r_o=float(returns.get(name, math.nan)),
-            preferred=float(preferred[i]),
+            return_on_r_o=return_on_r_o,
+            preferred=measured[0],
             acting_share=float(acting[i]),
-            guide_share=float(guidance[i]),
+            guide_share=measured[1],
             mean_lambda=float(stats.get("lambda", nan)[i]),
-            similarity=float(stats.get("similarity", nan)[i]),
-            verdict=verdict(float(preferred[i]), float(guidance[i]), float(stats.get("similarity", nan)[i])),
+            similarity=measured[2],
+            verdict=verdict(*measured, return_on_r_o=return_on_r_o, target_return=target_return),
         )
-        for i, name in enumerate(model.auxiliary_names)
-    )
-    return ShapingReport(float(returns.get("target", math.nan)), rows)
+        rows.append(row)
+    return ShapingReport(target_return, tuple(rows))
