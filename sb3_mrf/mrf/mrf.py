@@ -81,6 +81,7 @@ class CategoricalOutputs(NamedTuple):
 PolicyOutputs = GaussianOutputs | CategoricalOutputs
 
 FUSIONS = ("q", "advantage")
+TARGET_OBJECTIVES = ("bound", "sac")
 # Advantage fusion: each component's scale is a running mean of |A_c| with this update rate.
 ADVANTAGE_SCALE_RATE = 0.01
 # Discrete target entropy: this fraction of the uniform policy's log |A|. Christodoulou (2019) used 0.98,
@@ -205,6 +206,14 @@ class MRF(OffPolicyAlgorithm):
         Eq. 8 plus critic-guided distillation, a pull ``beta(s) KL(pi_o || pi_g)`` towards the auxiliary policy
         ``g`` whose action the target critic ``Q_o`` rates highest, only where it rates it above ``pi_o``'s own
         (beyond the paper, see ``docs/mrf.md``, "Transfer")
+    :param target_objective: what trains ``pi_o`` besides the guided pull: ``"bound"``, Eq. 8 (the paper), or
+        ``"sac"``, SAC's own loss on ``Q_o``, which Eq. 8 equals up to a gap that lambda drives to zero. Under
+        ``"sac"`` the lambda calculator, Eq. 5 and the fusion move nothing of ``pi_o``: they are computed every
+        ``diagnostic_interval`` gradient steps for the diagnostics alone. With ``transfer="paper"``, ``"sac"`` is SAC
+        on ``r_o`` for ``pi_o``: the "no transfer" ablation (beyond the paper, see ``docs/mrf.md``, "Transfer")
+    :param diagnostic_interval: under ``target_objective="sac"``, the gradient steps between two computations of
+        lambda, Eq. 5 and the fusion (and steps of the lambda calculator), which feed ``fusion_stats`` and the
+        shaping report
     :param guide_coef: the largest weight ``beta`` of the guided pull
     :param guide_margin: the preference of ``Q_o`` for the guide's action over ``pi_o``'s, relative to the batch's
         mean ``|Q_o|``, below which a state is not guided
@@ -269,6 +278,8 @@ class MRF(OffPolicyAlgorithm):
         kl_coef: float = 1.0,
         fusion: str = "q",
         transfer: str = "paper",
+        target_objective: str = "bound",
+        diagnostic_interval: int = 250,
         guide_coef: float = 10.0,
         guide_margin: float = 0.01,
         behaviour: str = "target",
@@ -295,6 +306,15 @@ class MRF(OffPolicyAlgorithm):
             raise ValueError(f"kl_coef must be a finite number >= 0 (1 is the paper's Eq. 8), got {kl_coef!r}")
         if transfer not in TRANSFERS:
             raise ValueError(f"transfer must be one of {TRANSFERS} ('paper' is Eq. 8 alone), got {transfer!r}")
+        if target_objective not in TARGET_OBJECTIVES:
+            raise ValueError(
+                f"target_objective must be one of {TARGET_OBJECTIVES} ('bound' is the paper's Eq. 8, 'sac' is SAC's "
+                f"own loss on Q_o), got {target_objective!r}"
+            )
+        if not (isinstance(diagnostic_interval, int | np.integer) and diagnostic_interval >= 1):
+            raise ValueError(
+                f"diagnostic_interval must be a whole number of gradient steps >= 1, got {diagnostic_interval!r}"
+            )
         for name, value in (("guide_coef", guide_coef), ("guide_margin", guide_margin)):
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
@@ -344,6 +364,8 @@ class MRF(OffPolicyAlgorithm):
         self.kl_coef = kl_coef
         self.fusion = fusion
         self.transfer = transfer
+        self.target_objective = target_objective
+        self.diagnostic_interval = diagnostic_interval
         self.guide_coef = guide_coef
         self.guide_margin = guide_margin
         self.behaviour = behaviour
@@ -728,11 +750,13 @@ class MRF(OffPolicyAlgorithm):
         """
         Eq. 7 (bracket read as in SAC): ``sum_i E_s E_{a ~ pi_i} [alpha_i log pi_i(a|s) - min_k Q_i(s, a)]``.
 
-        With no auxiliary component (``n = 0``) the target policy takes this loss: MRF is then SAC.
+        The target policy takes this loss too, SAC's on ``Q_o``, where nothing else trains it: with no auxiliary
+        component (``n = 0``, MRF is then SAC) and under ``target_objective="sac"``.
 
         :param soft_values: every component's soft value under its own policy ``[C, B]``
         """
-        sac_components = slice(0, max(self.n_auxiliary, 1))
+        pi_o_is_sac = self.target_objective == "sac" or self.n_auxiliary == 0
+        sac_components = slice(0, self.policy.n_components if pi_o_is_sac else self.n_auxiliary)
         return -soft_values[sac_components].mean(dim=1).sum()
 
     def _gaussian_baseline(self, features: th.Tensor, target_mean: th.Tensor, target_log_std: th.Tensor) -> th.Tensor:
@@ -848,9 +872,54 @@ class MRF(OffPolicyAlgorithm):
             (mean lambda and cosine similarity ``[m]``; when guided, the guide's share, the share of states where
             each auxiliary is preferred ``[m]``, and the guided fraction)
         """
+        bound, regulariser, diagnostics = self._distillation_terms(features, outputs, ent_coef)
+        guidance_loss = self._guidance(features, outputs, diagnostics)
+        return bound, regulariser, guidance_loss, diagnostics
+
+    def _distillation_terms(
+        self, features: Features, outputs: PolicyOutputs, ent_coef: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
+        """Eq. 8 and Eq. 5, and their diagnostics (mean lambda and cosine similarity ``[m]``, pivot-guarded share)."""
         if isinstance(outputs, CategoricalOutputs):
             return self._categorical_target_policy_loss(features, outputs.log_probs, ent_coef)
         return self._gaussian_target_policy_loss(features, outputs, ent_coef)
+
+    def _sac_objective_terms(
+        self, features: Features, outputs: PolicyOutputs, ent_coef: th.Tensor, update: int
+    ) -> tuple[th.Tensor | None, th.Tensor | None, th.Tensor | None, dict[str, th.Tensor]]:
+        """
+        Under ``target_objective="sac"``, what ``_target_policy_loss`` gives under ``"bound"``, with Eq. 8 and Eq. 5
+        demoted to diagnostics: pi_o's own loss is SAC's, in ``_auxiliary_policy_loss``.
+
+        The guided pull is computed at every step. Eq. 8 and Eq. 5 only every ``diagnostic_interval`` updates, on
+        detached policy outputs, so that their gradient steps the lambda calculator and moves no policy.
+
+        :param update: the gradient step's index since training started
+        :return: the bound and the regulariser (None off the diagnostic steps), the guided pull (None under
+            ``transfer="paper"``) and the diagnostics
+        """
+        bound = regulariser = None
+        diagnostics: dict[str, th.Tensor] = {}
+        if update % self.diagnostic_interval == 0:
+            detached = type(outputs)(*(tensor.detach() for tensor in outputs))
+            bound, regulariser, diagnostics = self._distillation_terms(features, detached, ent_coef)
+        return bound, regulariser, self._guidance(features, outputs, diagnostics), diagnostics
+
+    def _kl_to_auxiliaries(self, outputs: PolicyOutputs) -> th.Tensor:
+        """
+        ``KL(pi_o(.|s) || pi_i(.|s))`` for every auxiliary ``[m, B]``, differentiable in ``pi_o`` alone.
+
+        Box: closed-form between the Gaussians before the tanh. Discrete: exact.
+        """
+        n_aux = self.n_auxiliary
+        if isinstance(outputs, CategoricalOutputs):
+            target_log_probs, aux_log_probs = (
+                outputs.log_probs[-1],
+                outputs.log_probs[:n_aux].detach(),
+            )  # [B, n], [m, B, n]
+            return (target_log_probs.exp() * (target_log_probs - aux_log_probs)).sum(dim=-1)
+        aux_mean, aux_log_std = outputs.mean[:n_aux].detach(), outputs.log_std[:n_aux].detach()  # [m, B, A]
+        return diagonal_gaussian_kl(outputs.mean[-1], outputs.log_std[-1], aux_mean, aux_log_std)
 
     def _gaussian_target_policy_loss(
         self, features: Features, outputs: GaussianOutputs, ent_coef: th.Tensor
@@ -863,7 +932,7 @@ class MRF(OffPolicyAlgorithm):
         reparameterised sample; ``M_i`` (Eq. 5) is taken from the action gradients at ``a_bar``.
         """
         n_aux = self.n_auxiliary
-        target_mean, target_log_std = outputs.mean[-1], outputs.log_std[-1]  # [B, A]
+        target_mean = outputs.mean[-1]  # [B, A]
         aux_mean, aux_log_std = outputs.mean[:n_aux].detach(), outputs.log_std[:n_aux].detach()  # [m, B, A]
         mode = th.tanh(target_mean).detach()  # a_bar [B, A]
 
@@ -874,7 +943,7 @@ class MRF(OffPolicyAlgorithm):
         )  # [m, B]
         fusion_at_sample = self._fuse(features.critic, outputs.target_action, sample_q, baseline)  # [m, B]
 
-        kl_to_aux = diagonal_gaussian_kl(target_mean, target_log_std, aux_mean, aux_log_std)  # [m, B]
+        kl_to_aux = self._kl_to_auxiliaries(outputs)  # [m, B]
         aux_log_prob = squashed_gaussian_log_prob(outputs.target_pre_tanh, aux_mean, aux_log_std)  # [m, B]
         bound = distillation_bound(
             fusion_at_mode.confidences,
@@ -892,8 +961,7 @@ class MRF(OffPolicyAlgorithm):
             "similarity": gradient_cosine_similarity(mode_grads[:n_aux], mode_grads[-1]).mean(dim=1),
             "pivot_guarded_fraction": guarded.float().mean(),
         }
-        guidance_loss = self._guidance(features, outputs, kl_to_aux, diagnostics)
-        return mean_over_unguarded_states(bound, guarded), regulariser, guidance_loss, diagnostics
+        return mean_over_unguarded_states(bound, guarded), regulariser, diagnostics
 
     def _categorical_target_policy_loss(
         self, features: Features, log_probs: th.Tensor, ent_coef: th.Tensor
@@ -915,7 +983,7 @@ class MRF(OffPolicyAlgorithm):
             features.critic, CategoricalOutputs(log_probs), q_values, scale_update_values=q_values
         )  # [m, B, n], [m, B]
 
-        kl_to_aux = (target_probs * (target_log_probs - aux_log_probs)).sum(dim=-1)  # [m, B]
+        kl_to_aux = self._kl_to_auxiliaries(CategoricalOutputs(log_probs))  # [m, B]
         bound = distillation_bound(
             mode_confidences,
             kl_to_aux,
@@ -934,23 +1002,20 @@ class MRF(OffPolicyAlgorithm):
             "similarity": gradient_cosine_similarity(centred[:n_aux], centred[-1]).mean(dim=1),
             "pivot_guarded_fraction": guarded.float().mean(),
         }
-        guidance_loss = self._guidance(features, CategoricalOutputs(log_probs), kl_to_aux, diagnostics)
-        return mean_over_unguarded_states(bound, guarded), regulariser, guidance_loss, diagnostics
+        return mean_over_unguarded_states(bound, guarded), regulariser, diagnostics
 
     def _guidance(
-        self, features: Features, outputs: PolicyOutputs, kl_to_aux: th.Tensor, diagnostics: dict[str, th.Tensor]
+        self, features: Features, outputs: PolicyOutputs, diagnostics: dict[str, th.Tensor]
     ) -> th.Tensor | None:
         """
         With ``transfer="guided"``, the guide's pull on ``pi_o`` (``guided_distillation_loss``), and its diagnostics
         added to ``diagnostics``; None under ``transfer="paper"``, which computes none of it.
-
-        :param kl_to_aux: ``KL(pi_o || pi_i)`` ``[m, B]``, differentiable in ``pi_o``
         """
         if self.transfer == "paper":
             return None
         guidance = critic_guidance(self.rate_component_actions(features, outputs), self.guide_coef, self.guide_margin)
         diagnostics.update(guidance_diagnostics(guidance, self.n_auxiliary))
-        return guided_distillation_loss(kl_to_aux, guidance)
+        return guided_distillation_loss(self._kl_to_auxiliaries(outputs), guidance)
 
     def rate_component_actions(
         self, features: Features, outputs: PolicyOutputs | None = None, critic: ComponentCritics | None = None
@@ -1050,25 +1115,31 @@ class MRF(OffPolicyAlgorithm):
                 soft_values, expected_log_prob, outputs = self._soft_state_values(features, self.critic, ent_coef)
                 policy_loss = self._auxiliary_policy_loss(soft_values)
                 losses["actor_loss"].append(policy_loss.item())
+                bound = None
                 if self.n_auxiliary > 0:
-                    bound, regulariser, guidance_loss, step_diagnostics = self._target_policy_loss(
-                        features, outputs, ent_coef
+                    bound, regulariser, guidance_loss, step_diagnostics = (
+                        self._target_policy_loss(features, outputs, ent_coef)
+                        if self.target_objective == "bound"
+                        else self._sac_objective_terms(features, outputs, ent_coef, self._n_updates + gradient_step)
                     )
-                    policy_loss = policy_loss + bound + self.reg_coef * regulariser
-                    losses["distillation_loss"].append(bound.item())
-                    losses["similarity_loss"].append(regulariser.item())
+                    if bound is not None:
+                        policy_loss = policy_loss + bound + self.reg_coef * regulariser
+                        losses["distillation_loss"].append(bound.item())
+                        losses["similarity_loss"].append(regulariser.item())
                     if guidance_loss is not None:
                         policy_loss = policy_loss + guidance_loss
                         losses["guidance_loss"].append(guidance_loss.item())
                     for key, value in step_diagnostics.items():
                         diagnostics[key].append(value.cpu().numpy())
             self._check_finite("policy", policy_loss, data, gradient_step)
+            # Under target_objective="sac" the lambda calculator has a loss on diagnostic steps only.
+            lambda_net_trained = self.lambda_net is not None and bound is not None
             self.actor.optimizer.zero_grad()
-            if self.lambda_net is not None:
+            if lambda_net_trained:
                 self.lambda_net.optimizer.zero_grad()
             policy_loss.backward()
             self.actor.optimizer.step()
-            if self.lambda_net is not None:
+            if lambda_net_trained:
                 self.lambda_net.optimizer.step()
             self.critic.requires_grad_(True)
 
@@ -1090,7 +1161,11 @@ class MRF(OffPolicyAlgorithm):
 
         self._n_updates += gradient_steps
         ent_coefs = self._ent_coefs().cpu().numpy()
-        self.fusion_stats = {key: np.mean(values, axis=0) for key, values in diagnostics.items()}
+        # Merged: under target_objective="sac", lambda's diagnostics stay those of the last diagnostic step.
+        self.fusion_stats = {
+            **self.fusion_stats,
+            **{key: np.mean(values, axis=0) for key, values in diagnostics.items()},
+        }
         self.fusion_stats["ent_coef"] = ent_coefs
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/ent_coef", float(ent_coefs[-1]))
