@@ -25,6 +25,8 @@ from sb3_mrf.wrappers import SHAPING_INFO_KEY
 
 # Hopper-v5's sizes; the dynamics do not matter for timing, only the shapes do.
 OBS_DIM, ACTION_DIM = 11, 3
+# The table's first column: the longest model name fits.
+NAME_WIDTH = 30
 
 
 class RandomTransitionsEnv(gym.Env):
@@ -126,6 +128,9 @@ def build_models(args: argparse.Namespace) -> dict[str, BaseAlgorithm]:
         models["MRF n=3 advantage"] = MRF("MlpPolicy", RandomTransitionsEnv(3), fusion="advantage", **common())
     if args.transfer:
         models["MRF n=3 guided"] = MRF("MlpPolicy", RandomTransitionsEnv(3), transfer="guided", **common())
+        models["MRF n=3 guided, sac objective"] = MRF(
+            "MlpPolicy", RandomTransitionsEnv(3), transfer="guided", target_objective="sac", **common()
+        )
         models["MRF n=3 guided+best"] = MRF(
             "MlpPolicy", RandomTransitionsEnv(3), transfer="guided", target_bootstrap="best", **common()
         )
@@ -159,7 +164,10 @@ def main() -> None:
     parser.add_argument(
         "--transfer",
         action="store_true",
-        help="also time n = 3 with the guide and the best-policy bootstrap (the schedule costs no gradient step)",
+        help=(
+            "also time n = 3 with the guide, with the guide and SAC's objective for pi_o, and with the best-policy "
+            "bootstrap (the schedule costs no gradient step)"
+        ),
     )
     parser.add_argument(
         "--shared-trunk",
@@ -176,12 +184,13 @@ def main() -> None:
     seconds = seconds_per_step(models, args.batch_size, args.steps, args.repeats)
     flops = {name: flops_per_step(model, args.batch_size) for name, model in models.items()}
     rates = {name: flops[name] / seconds[name] for name in models}
-    header = "method                ms/step  x SAC  MFLOP/step  GFLOP/s  of peak  rate x SAC"
+    header = f"{'method':<{NAME_WIDTH}}  ms/step  x SAC  MFLOP/step  GFLOP/s  of peak  rate x SAC"
     print(header)
     print("-" * len(header))
     for name in models:
         print(
-            f"{name:<20} {seconds[name] * 1e3:>8.2f} {seconds[name] / seconds['SAC']:>6.2f} {flops[name] / 1e6:>11.0f} "
+            f"{name:<{NAME_WIDTH}} {seconds[name] * 1e3:>8.2f} {seconds[name] / seconds['SAC']:>6.2f} "
+            f"{flops[name] / 1e6:>11.0f} "
             f"{rates[name] / 1e9:>8.1f} {rates[name] / peak:>8.1%} {rates[name] / rates['SAC']:>11.2f}"
         )
 

@@ -17,14 +17,15 @@ def test_throughput_benchmark_prints_every_model_with_its_ratio_to_sac():
     result = subprocess.run(
         command, capture_output=True, text=True, check=True, env={**os.environ, "OMP_NUM_THREADS": "1"}
     )
-    # A row is the name in 20 characters, then the columns
+    # A row is the name in 30 characters, then the columns
     rows = {
-        line[:20].strip(): dict(zip(COLUMNS, (float(value.rstrip("%")) for value in line[20:].split()), strict=True))
+        line[:30].strip(): dict(zip(COLUMNS, (float(value.rstrip("%")) for value in line[30:].split()), strict=True))
         for line in result.stdout.splitlines()
         if line.startswith(("SAC", "MRF"))
     }
     assert set(rows) == {
-        "SAC", "MRF n=0", "MRF n=2", "MRF n=3", "MRF n=3 advantage", "MRF n=3 guided", "MRF n=3 guided+best",
+        "SAC", "MRF n=0", "MRF n=2", "MRF n=3", "MRF n=3 advantage", "MRF n=3 guided",
+        "MRF n=3 guided, sac objective", "MRF n=3 guided+best",
         "MRF n=3 shared Q",
         "MRF n=3 shared Q+pi",
     }  # fmt: skip
@@ -39,4 +40,7 @@ def test_throughput_benchmark_prints_every_model_with_its_ratio_to_sac():
     flops = {name: row["MFLOP/step"] for name, row in rows.items()}
     assert flops["MRF n=0"] < flops["MRF n=2"] < flops["MRF n=3"] < flops["MRF n=3 advantage"]
     assert flops["MRF n=3"] < flops["MRF n=3 guided"] < flops["MRF n=3 guided+best"]  # the ratings they add
+    # Under SAC's objective the bound, Eq. 5 and the fusion are off this step: with the guide it costs less than
+    # the bound alone
+    assert flops["MRF n=3 guided, sac objective"] < flops["MRF n=3"]
     assert flops["MRF n=3 shared Q+pi"] < flops["MRF n=3 shared Q"] < flops["MRF n=3"]
