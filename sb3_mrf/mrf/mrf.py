@@ -913,10 +913,8 @@ class MRF(OffPolicyAlgorithm):
         """
         n_aux = self.n_auxiliary
         if isinstance(outputs, CategoricalOutputs):
-            target_log_probs, aux_log_probs = (
-                outputs.log_probs[-1],
-                outputs.log_probs[:n_aux].detach(),
-            )  # [B, n], [m, B, n]
+            target_log_probs = outputs.log_probs[-1]  # [B, n]
+            aux_log_probs = outputs.log_probs[:n_aux].detach()  # [m, B, n]
             return (target_log_probs.exp() * (target_log_probs - aux_log_probs)).sum(dim=-1)
         aux_mean, aux_log_std = outputs.mean[:n_aux].detach(), outputs.log_std[:n_aux].detach()  # [m, B, A]
         return diagonal_gaussian_kl(outputs.mean[-1], outputs.log_std[-1], aux_mean, aux_log_std)
@@ -1132,14 +1130,13 @@ class MRF(OffPolicyAlgorithm):
                     for key, value in step_diagnostics.items():
                         diagnostics[key].append(value.cpu().numpy())
             self._check_finite("policy", policy_loss, data, gradient_step)
-            # Under target_objective="sac" the lambda calculator has a loss on diagnostic steps only.
-            lambda_net_trained = self.lambda_net is not None and bound is not None
             self.actor.optimizer.zero_grad()
-            if lambda_net_trained:
+            if self.lambda_net is not None:
                 self.lambda_net.optimizer.zero_grad()
             policy_loss.backward()
             self.actor.optimizer.step()
-            if lambda_net_trained:
+            # Under target_objective="sac" the lambda calculator has a loss on diagnostic steps only.
+            if self.lambda_net is not None and bound is not None:
                 self.lambda_net.optimizer.step()
             self.critic.requires_grad_(True)
 
