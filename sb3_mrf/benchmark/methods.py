@@ -86,9 +86,18 @@ TRANSFER_METHODS: dict[str, dict[str, Any]] = {
         "target_objective": "sac",
     },
 }
-# What answers "does transfer beat the baselines": the three SAC baselines, the paper, both mechanisms, and both
-# with the episode-return bound.
-TRANSFER_SUITE_METHODS = ("sac", "sac_rs", "sac_pbrs", "mrf_paper", "mrf_transfer", "mrf_transfer_ret")
+# What answers "does transfer beat the baselines": the three SAC baselines, the paper, and the candidates for the
+# default: both mechanisms with the episode-return bound, with auxiliaries acting to the episode's end, and that
+# with SAC's objective for pi_o (lambda and Eq. 5 then only diagnostics).
+TRANSFER_SUITE_METHODS = (
+    "sac",
+    "sac_rs",
+    "sac_pbrs",
+    "mrf_paper",
+    "mrf_transfer_ret",
+    "mrf_transfer_hold",
+    "mrf_transfer_hold_sac",
+)
 # +100 at the goal minus 0.1 a^2: 90 or more is a goal reached at a small energy cost (MRF's target in 20k steps).
 MOUNTAIN_CAR = EnvSetup(
     budgets={"small": 20_000, "full": 50_000},
