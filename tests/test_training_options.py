@@ -77,10 +77,12 @@ NON_DEFAULTS: dict[str, Any] = dict(
     kl_coef=2.0,
     fusion="advantage",
     transfer="guided",
+    target_objective="sac",
+    diagnostic_interval=3,
     guide_coef=3.0,
     guide_margin=0.05,
     behaviour="scheduled",
-    behaviour_kwargs=dict(segment_length=7),
+    behaviour_kwargs=dict(segment_length=7, auxiliary_segment_length=9),
     target_bootstrap="best",
     episode_return_bound=True,
     original_reward_auxiliary=True,
@@ -118,6 +120,7 @@ def test_every_constructor_parameter_survives_save_and_load(tmp_path):
         assert comparable(getattr(loaded, attribute)) == expected, name
         assert comparable(getattr(default, attribute)) != expected, f"{name} did not take its non-default value"
     assert loaded.behaviour_schedule.segment_length == 7
+    assert loaded.behaviour_schedule.auxiliary_segment_length == 9
     assert loaded.policy.n_critics == 3 and loaded.policy.share_actor_trunk
     loaded.learn(20, reset_num_timesteps=False)  # and go on learning
     assert loaded.num_timesteps == 80
