@@ -128,17 +128,18 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
     target_return = float(returns.get("target", math.nan))
     rows = []
     for i, name in enumerate(model.auxiliary_names):
-        return_on_r_o = float(returns.get(name, math.nan))
-        measured = (float(preferred[i]), float(guidance[i]), float(similarity[i]))
-        row = ShapingTermReport(
-            name=name,
-            return_on_r_o=return_on_r_o,
-            preferred=measured[0],
-            acting_share=float(acting[i]),
-            guide_share=measured[1],
-            mean_lambda=float(stats.get("lambda", nan)[i]),
-            similarity=measured[2],
-            verdict=verdict(*measured, return_on_r_o=return_on_r_o, target_return=target_return),
+        row_return, row_preferred = float(returns.get(name, math.nan)), float(preferred[i])
+        row_guidance, row_similarity = float(guidance[i]), float(similarity[i])
+        rows.append(
+            ShapingTermReport(
+                name=name,
+                return_on_r_o=row_return,
+                preferred=row_preferred,
+                acting_share=float(acting[i]),
+                guide_share=row_guidance,
+                mean_lambda=float(stats.get("lambda", nan)[i]),
+                similarity=row_similarity,
+                verdict=verdict(row_preferred, row_guidance, row_similarity, row_return, target_return),
+            )
         )
-        rows.append(row)
     return ShapingReport(target_return, tuple(rows))
