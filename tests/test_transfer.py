@@ -409,23 +409,6 @@ def test_a_term_whose_policy_scores_as_pi_o_does_is_not_called_adverse_for_its_s
     assert verdict(0.0, 0.0, -0.31, return_on_r_o=float("nan"), target_return=96.1) == "adverse"  # not evaluated
 
 
-def test_the_reports_guidance_counts_every_state_guided_since_training_started(tmp_path):
-    # Once pi_o solves a task nothing is guided, so a share of the last train call would read 0 for the policy
-    # that taught it (Mountain Car's `speed`, "unused" on 9/10 seeds).
-    model = MRF("MlpPolicy", "RandomWalk-v0", transfer="guided", guide_margin=0.0, seed=0, **TINY).learn(200)
-    guided_so_far = model.guided_states.copy()
-    assert guided_so_far.sum() > 0  # with no margin, any preference for an auxiliary guides
-    model.guide_coef = 0.0  # no state is guided from here on
-    model.learn(100, reset_num_timesteps=False)
-    assert model.fusion_stats["guide_share"].sum() == 0
-    np.testing.assert_array_equal(model.guided_states, guided_so_far)
-    report_shares = [row.guide_share for row in model.shaping_report().rows]
-    np.testing.assert_allclose(report_shares, guided_so_far / guided_so_far.sum())
-    model.save(tmp_path / "model")
-    loaded = MRF.load(tmp_path / "model", env=gym.make("RandomWalk-v0"))
-    np.testing.assert_array_equal(loaded.guided_states, guided_so_far)
-
-
 def test_random_walks_shaping_report_calls_away_adverse_and_approach_helpful(capsys):
     from sb3_mrf import LambdaLoggerCallback
 

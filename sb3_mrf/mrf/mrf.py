@@ -141,15 +141,13 @@ def check_observation_space(observation_space: spaces.Space | None) -> None:
 def guidance_diagnostics(guidance: Guidance, n_auxiliary: int) -> dict[str, th.Tensor]:
     """
     What the guide did over a batch: ``guided_fraction``, the share of states pulled towards a guide;
-    ``guided_states`` ``[m]``, how many of them each auxiliary guided; ``guide_share`` ``[m]``, each auxiliary's
-    share of those; ``preferred`` ``[m]``, the share of states where ``Q_o`` prefers each auxiliary's action to
-    ``pi_o``'s.
+    ``guide_share`` ``[m]``, each auxiliary's share of those; ``preferred`` ``[m]``, the share of states where
+    ``Q_o`` prefers each auxiliary's action to ``pi_o``'s.
     """
     guided = (guidance.weight > 0).to(guidance.weight.dtype)  # [B]
     guided_per_aux = th.zeros(n_auxiliary, device=guided.device).index_add_(0, guidance.guide, guided)  # [m]
     return {
         "guided_fraction": guided.mean(),
-        "guided_states": guided_per_aux,
         "guide_share": guided_per_aux / guided.sum().clamp(min=1.0),
         "preferred": guidance.preferred.mean(dim=1),
     }
@@ -383,9 +381,6 @@ class MRF(OffPolicyAlgorithm):
         self.shaping_names: tuple[str, ...] | None = read_shaping_names(self.env) if self.env is not None else None
         # Per-component diagnostics of the last `train` call, read by LambdaLoggerCallback and the shaping report.
         self.fusion_stats: dict[str, np.ndarray] = {}
-        # The states each auxiliary guided since training started (the shaping report's guidance column); built by
-        # `_setup_model`, and a loaded model keeps the counts it was saved with.
-        self.guided_states: np.ndarray | None = None
         # Each component's last evaluated return on r_o, by name (LambdaLoggerCallback), for the shaping report.
         self.component_returns: dict[str, float] = {}
         # The global generators' states when saved (see `save`): restored by a load, then dropped.
@@ -488,8 +483,6 @@ class MRF(OffPolicyAlgorithm):
         else:
             self.ent_coef_tensor = th.full((n_components,), float(self.ent_coef), device=self.device)
 
-        if self.guided_states is None:
-            self.guided_states = np.zeros(self.n_auxiliary)
         # With no auxiliary policy there is nothing to schedule: pi_o acts alone, as under "target".
         if self.behaviour == "scheduled" and self.n_auxiliary > 0 and self.behaviour_schedule is None:
             # Seeded from the global generator, which `set_random_seed` has seeded with `seed`.
@@ -1164,8 +1157,6 @@ class MRF(OffPolicyAlgorithm):
                 polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
 
         self._n_updates += gradient_steps
-        if "guided_states" in diagnostics:  # counted over the whole run, not averaged over this call
-            self.guided_states += np.sum(diagnostics.pop("guided_states"), axis=0)
         ent_coefs = self._ent_coefs().cpu().numpy()
         # Merged: under target_objective="sac", lambda's diagnostics stay those of the last diagnostic step.
         self.fusion_stats = {

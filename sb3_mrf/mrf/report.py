@@ -9,7 +9,7 @@ import torch as th
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.type_aliases import GymEnv
 
-from sb3_mrf.mrf.transfer import critic_guidance, shares_of
+from sb3_mrf.mrf.transfer import critic_guidance
 
 if TYPE_CHECKING:
     from sb3_mrf.mrf.mrf import MRF
@@ -36,7 +36,7 @@ class ShapingTermReport:
     :param return_on_r_o: its own policy's deterministic return on ``r_o`` (NaN when not evaluated)
     :param preferred: share of recent replay states where ``Q_o`` prefers its action to ``pi_o``'s
     :param acting_share: its share of the acting steps (0 unless ``behaviour="scheduled"``)
-    :param guide_share: its share of the states guided since training started (0 unless ``transfer="guided"``)
+    :param guide_share: its share of the guided states in the last ``train`` call (0 unless ``transfer="guided"``)
     :param mean_lambda: its mean confidence ``lambda_i`` in the last ``train`` call
     :param similarity: the mean cosine of ``dQ_i/da`` and ``dQ_o/da`` in the last ``train`` call
     :param verdict: ``"helpful"``, ``"unused"`` or ``"adverse"`` (thresholds above, and in docs/mrf.md)
@@ -122,7 +122,7 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
     stats = model.fusion_stats
     schedule = model.behaviour_schedule
     acting = schedule.acting_shares()[:-1] if schedule is not None else np.zeros(n_aux)
-    guidance = shares_of(model.guided_states)
+    guidance = stats.get("guide_share", np.zeros(n_aux))
     preferred = preferred_shares(model) if model.replay_buffer.size() > 0 else nan
     similarity = stats.get("similarity", nan)
     target_return = float(returns.get("target", math.nan))
