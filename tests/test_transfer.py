@@ -17,7 +17,7 @@ from sb3_mrf import MRF, ShapingRewardWrapper
 from sb3_mrf.mrf.mrf import GaussianOutputs
 from sb3_mrf.mrf.policies import Features
 from sb3_mrf.mrf.report import verdict
-from sb3_mrf.mrf.transfer import BehaviourSchedule, critic_guidance, guided_distillation_loss
+from sb3_mrf.mrf.transfer import BehaviourSchedule, SegmentAdvantages, critic_guidance, guided_distillation_loss
 
 TINY = dict(policy_kwargs=dict(net_arch=[32]), learning_starts=20, batch_size=32, buffer_size=2_000)
 
@@ -209,10 +209,10 @@ def test_a_segment_lasts_its_length_or_until_the_episode_ends():
     schedule = BehaviourSchedule(2, 1, segment_length=3, seed=0)
     assert schedule.segment_starts().tolist() == [0, 1]
     schedule.choose(np.array([0, 1]), np.zeros((2, 2)), 1.0)
-    schedule.record_step(np.array([False, True]))  # sub-env 1's episode ends
+    schedule.record_step(np.zeros(2), np.array([False, True]))  # sub-env 1's episode ends
     assert schedule.segment_starts().tolist() == [1]
-    schedule.record_step(np.array([False, False]))
-    schedule.record_step(np.array([False, False]))
+    schedule.record_step(np.zeros(2), np.array([False, False]))
+    schedule.record_step(np.zeros(2), np.array([False, False]))
     assert schedule.segment_starts().tolist() == [0]
     assert schedule.acting_steps.sum() == 6
 
@@ -224,8 +224,55 @@ def test_an_auxiliary_acts_its_own_segment_length_and_pi_o_the_shorter_one():
     assert set(schedule.steps_left[schedule.acting == 0].tolist()) == {5}  # the auxiliary
     assert set(schedule.steps_left[schedule.acting == 1].tolist()) == {2}  # pi_o
     # An episode's end still ends an auxiliary's segment.
-    schedule.record_step(np.ones(1000, dtype=bool))
+    schedule.record_step(np.zeros(1000), np.ones(1000, dtype=bool))
     assert len(schedule.segment_starts()) == 1000
+
+
+def test_a_segments_advantage_is_its_discounted_return_on_r_o_minus_q_o_of_pi_o_at_its_start():
+    advantages = SegmentAdvantages(n_components=2, discount=0.5)
+    advantages.start_envs(2)
+    advantages.open(np.array([0, 1]), start_values=np.array([1.0, 5.0]))
+    advantages.add_rewards(np.array([1.0, 1.0]))
+    advantages.add_rewards(np.array([2.0, 4.0]))
+    # Sub-env 0's episode ends (no bootstrap); sub-env 1's segment ends mid-episode, where Q_o(s', a_o) = 8.
+    advantages.close(np.array([0]), components=np.array([0]), end_values=np.array([0.0]))
+    advantages.close(np.array([1]), components=np.array([1]), end_values=np.array([8.0]))
+    np.testing.assert_allclose(advantages.total, [1.0 + 0.5 * 2.0 - 1.0, 1.0 + 0.5 * 4.0 + 0.25 * 8.0 - 5.0])
+    assert advantages.count.tolist() == [1, 1]
+    # A closed segment is not closed again, and a sub-env with no open segment counts nothing.
+    advantages.close(np.array([0, 1]), components=np.array([0, 0]), end_values=np.zeros(2))
+    assert advantages.count.tolist() == [1, 1]
+
+
+def test_the_lead_is_the_difference_of_mean_advantages_with_welchs_t():
+    advantages = SegmentAdvantages(n_components=2, discount=0.9)
+    aux, target = np.array([10.0, 12.0, 14.0]), np.array([0.0, 1.0, 2.0, 3.0])
+    for component, values in ((0, aux), (1, target)):
+        for value in values:  # a one-step segment per value, ended by its episode
+            advantages.start_envs(1)
+            advantages.open(np.array([0]), start_values=np.array([0.0]))
+            advantages.add_rewards(np.array([value]))
+            advantages.close(np.array([0]), np.array([component]), end_values=np.zeros(1))
+    lead, t_statistic = advantages.lead_over_target()
+    expected_lead = aux.mean() - target.mean()
+    expected_t = expected_lead / np.sqrt(aux.var(ddof=1) / 3 + target.var(ddof=1) / 4)
+    np.testing.assert_allclose(lead, [expected_lead])
+    np.testing.assert_allclose(t_statistic, [expected_t])
+    # Under 2 segments of a component there is no lead.
+    assert np.isnan(SegmentAdvantages(2, 0.9).lead_over_target()[0]).all()
+
+
+def test_the_schedule_closes_a_segment_with_q_o_at_the_next_start_or_at_the_episodes_end():
+    schedule = BehaviourSchedule(2, 1, segment_length=1, auxiliary_segment_length=1, discount=1.0, seed=0)
+    schedule.choose(np.array([0, 1]), np.array([[0.0, 0.0], [2.0, 3.0]]), 1.0)  # Q_o(s_0, a_o): 2 and 3
+    acted = schedule.acting.copy()
+    schedule.record_step(np.array([1.0, 1.0]), np.array([False, True]))  # sub-env 1's episode ends
+    np.testing.assert_allclose(schedule.advantages.total[acted[1]], 1.0 - 3.0)
+    schedule.choose(np.array([0, 1]), np.array([[0.0, 0.0], [7.0, 4.0]]), 1.0)  # sub-env 0 bootstraps with 7
+    expected = np.zeros(2)
+    np.add.at(expected, acted, [1.0 + 7.0 - 2.0, 1.0 - 3.0])
+    np.testing.assert_allclose(schedule.advantages.total, expected)
+    assert schedule.advantages.count.sum() == 2
 
 
 @pytest.mark.parametrize(
@@ -237,6 +284,7 @@ def test_an_auxiliary_acts_its_own_segment_length_and_pi_o_the_shorter_one():
         (dict(initial_share=0.2, final_share=0.3), "must not exceed initial_share"),
         (dict(anneal_fraction=0.0), "anneal_fraction must lie in"),
         (dict(greedy_fraction=1.5), "greedy_fraction must lie in"),
+        (dict(discount=1.5), "discount must lie in"),
     ],
 )
 def test_bad_schedule_settings_are_refused(kwargs, message):
@@ -288,6 +336,12 @@ def test_schedule_state_survives_save_and_load(tmp_path):
             getattr(loaded.behaviour_schedule, attribute), getattr(model.behaviour_schedule, attribute)
         )
     assert loaded.behaviour_schedule.rng.random() == model.behaviour_schedule.rng.random()
+    assert model.behaviour_schedule.advantages.count.sum() > 0  # Random Walk's episodes are short: segments closed
+    for attribute in ("count", "total", "total_squares"):
+        np.testing.assert_array_equal(
+            getattr(loaded.behaviour_schedule.advantages, attribute),
+            getattr(model.behaviour_schedule.advantages, attribute),
+        )
     assert (loaded.transfer, loaded.behaviour) == ("paper", "scheduled")
 
 
@@ -398,6 +452,15 @@ def test_verdict_thresholds():
     assert verdict(preferred=0.0, guide_share=0.0, similarity=0.3) == "helpful"
     assert verdict(preferred=0.0, guide_share=0.0, similarity=0.1) == "unused"
     assert verdict(preferred=0.0, guide_share=0.0, similarity=float("nan")) == "unused"
+    assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, acting_lead_t=2.5) == "helpful"
+    assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, acting_lead_t=1.5) == "unused"
+
+
+def test_a_policy_that_acted_better_than_pi_o_is_helpful_after_pi_o_caught_up():
+    # Mountain Car's speed once pi_o solves: no state prefers it, but its segments reached the goal first.
+    assert verdict(0.0, 0.0, -0.05, return_on_r_o=96.4, target_return=96.7, acting_lead_t=3.0) == "helpful"
+    # A lead does not overrule adverse: its critic points against Q_o and its policy scores below pi_o.
+    assert verdict(0.0, 0.0, -0.5, return_on_r_o=-1.0, target_return=99.8, acting_lead_t=3.0) == "adverse"
 
 
 def test_a_term_whose_policy_scores_as_pi_o_does_is_not_called_adverse_for_its_similarity():

@@ -490,7 +490,7 @@ class MRF(OffPolicyAlgorithm):
                 self.n_envs,
                 self.n_auxiliary,
                 seed=int(np.random.randint(2**31)),
-                **{"preference_margin": self.guide_margin, **self.behaviour_kwargs},
+                **{"preference_margin": self.guide_margin, "discount": self.gamma, **self.behaviour_kwargs},
             )
         self._restore_saved_rng_states()
 
@@ -601,7 +601,7 @@ class MRF(OffPolicyAlgorithm):
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         # `num_timesteps` has already counted this step: the schedule acted if it had reached `learning_starts` before.
         if self.behaviour_schedule is not None and self.num_timesteps - self.n_envs >= self.learning_starts:
-            self.behaviour_schedule.record_step(dones)
+            self.behaviour_schedule.record_step(reward, dones)
 
     def dump_logs(self) -> None:
         if self.behaviour_schedule is not None:

@@ -21,9 +21,13 @@ ADVERSE_SIMILARITY = -0.2
 RETURN_TOLERANCE = 0.1
 # A term is "helpful" when not adverse and Q_o prefers its action to pi_o's, or its policy guided pi_o, on at
 # least this share of states, or when its critic's action gradient agrees with Q_o's: mean cosine at least
-# HELPFUL_SIMILARITY. Anything else is "unused": it neither pulls against r_o nor adds anything pi_o uses.
+# HELPFUL_SIMILARITY, or when its policy's acting segments earned more r_o beyond Q_o's value of pi_o than
+# pi_o's own did, with Welch's t at least HELPFUL_LEAD_T (SegmentAdvantages). The last is the only one that
+# outlives the teaching: once pi_o has learnt what a term's policy reached, no state prefers that term any more.
+# Anything else is "unused": it neither pulls against r_o nor adds anything pi_o uses.
 HELPFUL_SHARE = 0.05
 HELPFUL_SIMILARITY = 0.2
+HELPFUL_LEAD_T = 2.0
 REPORT_STATES = 1024
 
 
@@ -36,6 +40,9 @@ class ShapingTermReport:
     :param return_on_r_o: its own policy's deterministic return on ``r_o`` (NaN when not evaluated)
     :param preferred: share of recent replay states where ``Q_o`` prefers its action to ``pi_o``'s
     :param acting_share: its share of the acting steps (0 unless ``behaviour="scheduled"``)
+    :param acting_lead: the mean advantage on ``r_o`` of its acting segments minus that of ``pi_o``'s, in ``r_o``'s
+        units (as ``Q_o`` learns it: normalised under ``VecNormalize``; NaN unless scheduled, or under 2 segments)
+    :param acting_lead_t: Welch's t statistic of ``acting_lead``
     :param guide_share: its share of the guided states in the last ``train`` call (0 unless ``transfer="guided"``)
     :param mean_lambda: its mean confidence ``lambda_i`` in the last ``train`` call
     :param similarity: the mean cosine of ``dQ_i/da`` and ``dQ_o/da`` in the last ``train`` call
@@ -46,6 +53,8 @@ class ShapingTermReport:
     return_on_r_o: float
     preferred: float
     acting_share: float
+    acting_lead: float
+    acting_lead_t: float
     guide_share: float
     mean_lambda: float
     similarity: float
@@ -60,11 +69,27 @@ class ShapingReport:
     rows: tuple[ShapingTermReport, ...]
 
     def __str__(self) -> str:
-        header = ("term", "return on r_o", "Q_o prefers", "acting", "guidance", "lambda", "similarity", "verdict")
+        header = (
+            "term",
+            "return on r_o",
+            "Q_o prefers",
+            "acting",
+            "acting lead (t)",
+            "guidance",
+            "lambda",
+            "similarity",
+            "verdict",
+        )
         lines = [f"Shaping report (pi_o's return on r_o: {self.target_return:.1f})", " | ".join(header)]
         for row in self.rows:
-            values = (row.return_on_r_o, row.preferred, row.acting_share, row.guide_share, row.mean_lambda)
-            cells = [row.name, *(f"{value:.2f}" for value in values), f"{row.similarity:+.2f}", row.verdict]
+            cells = [
+                row.name,
+                *(f"{value:.2f}" for value in (row.return_on_r_o, row.preferred, row.acting_share)),
+                f"{row.acting_lead:+.2f} ({row.acting_lead_t:+.1f})",
+                *(f"{value:.2f}" for value in (row.guide_share, row.mean_lambda)),
+                f"{row.similarity:+.2f}",
+                row.verdict,
+            ]
             lines.append(" | ".join(cells))
         return "\n".join(lines)
 
@@ -84,16 +109,19 @@ def verdict(
     similarity: float,
     return_on_r_o: float = math.nan,
     target_return: float = math.nan,
+    acting_lead_t: float = math.nan,
 ) -> str:
     """
     ``"adverse"``, ``"helpful"`` or ``"unused"``, by the thresholds above.
 
-    NaN similarity is not adverse; NaN returns (not evaluated) leave the similarity to decide.
+    NaN similarity is not adverse; NaN returns (not evaluated) leave the similarity to decide; a NaN lead (not
+    scheduled) is no evidence either way.
     """
     scores_as_pi_o = return_on_r_o >= target_return - RETURN_TOLERANCE * abs(target_return)  # False on NaN
     if similarity <= ADVERSE_SIMILARITY and not scores_as_pi_o:
         return "adverse"
-    if max(preferred, guide_share) >= HELPFUL_SHARE or similarity >= HELPFUL_SIMILARITY:
+    taught = max(preferred, guide_share) >= HELPFUL_SHARE or acting_lead_t >= HELPFUL_LEAD_T  # False on NaN
+    if taught or similarity >= HELPFUL_SIMILARITY:
         return "helpful"
     return "unused"
 
@@ -122,6 +150,7 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
     stats = model.fusion_stats
     schedule = model.behaviour_schedule
     acting = schedule.acting_shares()[:-1] if schedule is not None else np.zeros(n_aux)
+    lead, lead_t = schedule.advantages.lead_over_target() if schedule is not None else (nan, nan)
     guidance = stats.get("guide_share", np.zeros(n_aux))
     preferred = preferred_shares(model) if model.replay_buffer.size() > 0 else nan
     similarity = stats.get("similarity", nan)
@@ -136,10 +165,14 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
                 return_on_r_o=row_return,
                 preferred=row_preferred,
                 acting_share=float(acting[i]),
+                acting_lead=float(lead[i]),
+                acting_lead_t=float(lead_t[i]),
                 guide_share=row_guidance,
                 mean_lambda=float(stats.get("lambda", nan)[i]),
                 similarity=row_similarity,
-                verdict=verdict(row_preferred, row_guidance, row_similarity, row_return, target_return),
+                verdict=verdict(
+                    row_preferred, row_guidance, row_similarity, row_return, target_return, float(lead_t[i])
+                ),
             )
         )
     return ShapingReport(target_return, tuple(rows))

@@ -102,6 +102,7 @@ class BehaviourSchedule:
         (0: the annealed share everywhere)
     :param preference_margin: the relative preference above which an auxiliary is preferred (MRF passes its
         ``guide_margin``)
+    :param discount: the discount of the segments' returns in ``advantages`` (MRF passes its ``gamma``)
     :param seed: seed of the schedule's own random generator
     """
 
@@ -117,6 +118,7 @@ class BehaviourSchedule:
         greedy_fraction: float = 0.5,
         preferred_share: float = 0.0,
         preference_margin: float = 0.01,
+        discount: float = 0.99,
         seed: int | None = None,
     ):
         if auxiliary_segment_length is None:
@@ -137,12 +139,15 @@ class BehaviourSchedule:
             raise ValueError(f"greedy_fraction must lie in [0, 1], got {greedy_fraction}")
         if preference_margin < 0.0:
             raise ValueError(f"preference_margin must be at least 0, got {preference_margin}")
+        if not 0.0 <= discount <= 1.0:
+            raise ValueError(f"discount must lie in [0, 1], got {discount}")
         self.n_auxiliary = n_auxiliary
         self.segment_length, self.auxiliary_segment_length = segment_length, auxiliary_segment_length
         self.initial_share, self.final_share = initial_share, final_share
         self.anneal_fraction, self.greedy_fraction = anneal_fraction, greedy_fraction
         self.preferred_share, self.preference_margin = preferred_share, preference_margin
         self.rng = np.random.default_rng(seed)
+        self.advantages = SegmentAdvantages(n_auxiliary + 1, discount)
         self.start_segments(n_envs)
         self.acting_steps = np.zeros(n_auxiliary + 1, dtype=np.int64)  # per component, since training started
         self._acting_steps_at_last_pop = np.zeros(n_auxiliary + 1, dtype=np.int64)
@@ -155,6 +160,7 @@ class BehaviourSchedule:
         """Every sub-env (of ``n_envs``) starts a new segment at its next step, acted by ``pi_o`` until chosen."""
         self.acting = np.full(n_envs, self.n_auxiliary)  # the component acting in each sub-env; pi_o is index m
         self.steps_left = np.zeros(n_envs, dtype=np.int64)  # 0: a new segment starts at the next step
+        self.advantages.start_envs(n_envs)
 
     def auxiliary_share(self, progress_remaining: float) -> float:
         """The auxiliaries' share of the segments that start now (SB3's ``progress_remaining``: 1 to 0)."""
@@ -185,15 +191,20 @@ class BehaviourSchedule:
 
     def choose(self, envs: np.ndarray, ratings: np.ndarray, progress_remaining: float) -> None:
         """Draw the acting component of each sub-env in ``envs`` from ``choice_probabilities``."""
+        self.advantages.close(envs, self.acting[envs], end_values=ratings[-1])
+        self.advantages.open(envs, start_values=ratings[-1])
         probabilities = self.choice_probabilities(ratings, progress_remaining)  # [E, C]
         draws = self.rng.random((len(envs), 1))
         self.acting[envs] = (draws > probabilities.cumsum(axis=1)).sum(axis=1).clip(max=self.n_auxiliary)
         chosen = self.acting[envs]
         self.steps_left[envs] = np.where(chosen == self.n_auxiliary, self.segment_length, self.auxiliary_segment_length)
 
-    def record_step(self, dones: np.ndarray) -> None:
-        """Count one step of every sub-env; an episode's end also ends its segment."""
+    def record_step(self, rewards: np.ndarray, dones: np.ndarray) -> None:
+        """Count one step of every sub-env, with its reward ``r_o``; an episode's end also ends its segment."""
         np.add.at(self.acting_steps, self.acting, 1)
+        self.advantages.add_rewards(rewards)
+        ended = np.flatnonzero(dones)
+        self.advantages.close(ended, self.acting[ended], end_values=np.zeros(len(ended)))
         self.steps_left = np.where(dones, 0, self.steps_left - 1)
 
     def acting_shares(self) -> np.ndarray:
@@ -205,6 +216,71 @@ class BehaviourSchedule:
         recent = self.acting_steps - self._acting_steps_at_last_pop
         self._acting_steps_at_last_pop = self.acting_steps.copy()
         return shares_of(recent)
+
+
+class SegmentAdvantages:
+    """
+    What each component's acting earned on ``r_o`` beyond what ``Q_o`` expected of ``pi_o``, segment by segment.
+
+    A segment's advantage is its discounted return of ``r_o`` minus ``Q_o(s_0, a_o)`` at its first state, where the
+    return runs to the episode's end, or to the next segment's first state ``s'`` and adds
+    ``gamma^k Q_o(s', a_o)`` there. Measured on real returns, with the critic's value of that time, it shows what
+    a policy's acting taught: an auxiliary whose segments reach a goal that ``pi_o`` does not yet reach earns far
+    more than ``Q_o`` expected then, even after ``pi_o`` has learnt it and no state prefers that auxiliary any more.
+    ``pi_o``'s own segments are the control for the critic's bias (a truncated episode counts as ended).
+
+    :param n_components: ``C``, ``pi_o`` last
+    :param discount: ``gamma``
+    """
+
+    def __init__(self, n_components: int, discount: float):
+        self.discount = discount
+        # Per component, over every closed segment: count, sum and sum of squares of the advantages.
+        self.count = np.zeros(n_components, dtype=np.int64)
+        self.total = np.zeros(n_components)
+        self.total_squares = np.zeros(n_components)
+        self.start_envs(0)
+
+    def start_envs(self, n_envs: int) -> None:
+        """No segment is open in any of ``n_envs`` sub-envs: the running ones are dropped, their ends unknown."""
+        self.start_value = np.full(n_envs, np.nan)  # Q_o(s_0, a_o) of each open segment; NaN: none open
+        self.running_return = np.zeros(n_envs)
+        self.running_discount = np.ones(n_envs)
+
+    def open(self, envs: np.ndarray, start_values: np.ndarray) -> None:
+        """A segment starts in each sub-env of ``envs``, where ``Q_o(s_0, a_o)`` is ``start_values``."""
+        self.start_value[envs] = start_values
+        self.running_return[envs] = 0.0
+        self.running_discount[envs] = 1.0
+
+    def add_rewards(self, rewards: np.ndarray) -> None:
+        """One step's ``r_o`` in every sub-env ``[n_envs]``."""
+        self.running_return += self.running_discount * rewards
+        self.running_discount *= self.discount
+
+    def close(self, envs: np.ndarray, components: np.ndarray, end_values: np.ndarray) -> None:
+        """End the open segments in ``envs``, acted by ``components``, with ``Q_o(s', a_o)`` (0 at an episode's end)."""
+        is_open = ~np.isnan(self.start_value[envs])
+        envs, components, end_values = envs[is_open], components[is_open], end_values[is_open]
+        advantage = self.running_return[envs] + self.running_discount[envs] * end_values - self.start_value[envs]
+        np.add.at(self.count, components, 1)
+        np.add.at(self.total, components, advantage)
+        np.add.at(self.total_squares, components, advantage**2)
+        self.start_value[envs] = np.nan
+
+    def lead_over_target(self) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Each auxiliary's mean segment advantage minus ``pi_o``'s, and Welch's t statistic of that difference
+        ``([m], [m])``: NaN where a component has fewer than 2 segments.
+        """
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = self.total / self.count
+            variance = (self.total_squares - self.count * mean**2) / (self.count - 1)
+            lead = mean[:-1] - mean[-1]
+            standard_error = np.sqrt(np.maximum(variance[:-1], 0.0) / self.count[:-1] + variance[-1] / self.count[-1])
+            t_statistic = lead / standard_error
+        enough = (self.count[:-1] >= 2) & (self.count[-1] >= 2)
+        return np.where(enough, lead, np.nan), np.where(enough, t_statistic, np.nan)
 
 
 def shares_of(counts: np.ndarray) -> np.ndarray:
