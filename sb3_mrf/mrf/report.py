@@ -22,12 +22,13 @@ RETURN_TOLERANCE = 0.1
 # A term is "helpful" when not adverse and Q_o prefers its action to pi_o's, or its policy guided pi_o, on at
 # least this share of states, or when its critic's action gradient agrees with Q_o's: mean cosine at least
 # HELPFUL_SIMILARITY, or when its policy's acting segments earned more r_o beyond Q_o's value of pi_o than
-# pi_o's own did, with Welch's t at least HELPFUL_LEAD_T (SegmentAdvantages). The last is the only one that
-# outlives the teaching: once pi_o has learnt what a term's policy reached, no state prefers that term any more.
+# pi_o's own did, with Welch's t at least HELPFUL_LEAD_T, the one-sided 5% level of "earned more"
+# (SegmentAdvantages). The last is the only one that outlives the teaching: once pi_o has learnt what a term's
+# policy reached, no state prefers that term any more.
 # Anything else is "unused": it neither pulls against r_o nor adds anything pi_o uses.
 HELPFUL_SHARE = 0.05
 HELPFUL_SIMILARITY = 0.2
-HELPFUL_LEAD_T = 2.0
+HELPFUL_LEAD_T = 1.645
 REPORT_STATES = 1024
 
 
