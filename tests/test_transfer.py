@@ -262,29 +262,6 @@ def test_the_lead_is_the_difference_of_mean_advantages_with_welchs_t():
     assert np.isnan(SegmentAdvantages(2, 0.9).lead_over_target()[0]).all()
 
 
-def test_recent_advantages_are_an_exponential_average_over_recent_segments():
-    advantages = SegmentAdvantages(n_components=2, discount=1.0, recent_segments=2)
-    advantages.start_envs(1)
-    for value in (10.0, 0.0, 4.0):
-        advantages.open(np.array([0]), start_values=np.zeros(1))
-        advantages.add_rewards(np.array([value]))
-        advantages.close(np.array([0]), np.array([0]), end_values=np.zeros(1))
-    np.testing.assert_allclose(advantages.recent[0], 4.5)  # 10, then halfway to 0, then halfway to 4
-    assert np.isnan(advantages.recent[1])  # no segment of pi_o yet
-
-
-def test_greedy_by_lead_gives_the_greedy_part_to_the_auxiliary_whose_recent_segments_earned_most():
-    schedule = BehaviourSchedule(2, 2, initial_share=0.5, final_share=0.1, greedy_by="lead", preferred_share=0.4)
-    ratings = np.array([[3.0, 3.0], [0.0, 0.0], [1.0, 1.0]])  # Q_o rates auxiliary 0 best, pi_o last
-    # No auxiliary has closed a segment: the rating decides, and Q_o prefers auxiliary 0 to pi_o.
-    np.testing.assert_allclose(schedule.choice_probabilities(ratings, 0.0)[:, 0], 0.4 * 0.75)
-    schedule.advantages.recent[:] = [1.0, 5.0, 2.0]  # auxiliary 1 out-earns pi_o
-    probabilities = schedule.choice_probabilities(ratings, progress_remaining=0.0)  # annealed share 0.1
-    np.testing.assert_allclose(probabilities, np.tile([0.4 * 0.25, 0.4 * 0.75, 0.6], (2, 1)))
-    schedule.advantages.recent[:] = [1.0, 1.5, 2.0]  # pi_o out-earns both: the annealed share
-    np.testing.assert_allclose(schedule.choice_probabilities(ratings, 0.0), np.tile([0.025, 0.075, 0.9], (2, 1)))
-
-
 def test_the_schedule_closes_a_segment_with_q_o_at_the_next_start_or_at_the_episodes_end():
     schedule = BehaviourSchedule(2, 1, segment_length=1, auxiliary_segment_length=1, discount=1.0, seed=0)
     schedule.choose(np.array([0, 1]), np.array([[0.0, 0.0], [2.0, 3.0]]), 1.0)  # Q_o(s_0, a_o): 2 and 3
@@ -308,8 +285,6 @@ def test_the_schedule_closes_a_segment_with_q_o_at_the_next_start_or_at_the_epis
         (dict(anneal_fraction=0.0), "anneal_fraction must lie in"),
         (dict(greedy_fraction=1.5), "greedy_fraction must lie in"),
         (dict(discount=1.5), "discount must lie in"),
-        (dict(greedy_by="returns"), "greedy_by must be one of"),
-        (dict(recent_segments=0), "recent_segments must be at least 1"),
     ],
 )
 def test_bad_schedule_settings_are_refused(kwargs, message):

@@ -22,7 +22,6 @@ from stable_baselines3.common.utils import LinearSchedule
 TRANSFERS = ("paper", "guided")
 BEHAVIOURS = ("target", "scheduled")
 TARGET_BOOTSTRAPS = ("own", "best")
-GREEDY_BY = ("rating", "lead")
 
 
 class Guidance(NamedTuple):
@@ -89,12 +88,6 @@ class BehaviourSchedule:
     annealed one as ``pi_o`` catches up. A skill an auxiliary learns late in the annealing then still reaches the
     buffer while ``pi_o`` lacks it.
 
-    With ``greedy_by="lead"`` the greedy part and the preferred share follow outcomes, not the critic's rating of
-    one action: the greedy part goes to the auxiliary whose recent segments earned the most beyond ``Q_o``'s value
-    of ``pi_o`` (``SegmentAdvantages.recent``, over about ``recent_segments`` segments), and the auxiliaries' share
-    is at least ``preferred_share`` while that auxiliary's recent advantage exceeds ``pi_o``'s. Until an auxiliary
-    has closed a segment the rating decides.
-
     :param n_envs: sub-envs
     :param n_auxiliary: ``m``
     :param segment_length: steps per segment
@@ -109,8 +102,6 @@ class BehaviourSchedule:
         (0: the annealed share everywhere)
     :param preference_margin: the relative preference above which an auxiliary is preferred (MRF passes its
         ``guide_margin``)
-    :param greedy_by: ``"rating"``, ``Q_o``'s rating at the start state, or ``"lead"``, the recent segment advantages
-    :param recent_segments: the memory of ``SegmentAdvantages.recent``, in segments
     :param discount: the discount of the segments' returns in ``advantages`` (MRF passes its ``gamma``)
     :param seed: seed of the schedule's own random generator
     """
@@ -127,8 +118,6 @@ class BehaviourSchedule:
         greedy_fraction: float = 0.5,
         preferred_share: float = 0.0,
         preference_margin: float = 0.01,
-        greedy_by: str = "rating",
-        recent_segments: int = 5,
         discount: float = 0.99,
         seed: int | None = None,
     ):
@@ -152,18 +141,13 @@ class BehaviourSchedule:
             raise ValueError(f"preference_margin must be at least 0, got {preference_margin}")
         if not 0.0 <= discount <= 1.0:
             raise ValueError(f"discount must lie in [0, 1], got {discount}")
-        if greedy_by not in GREEDY_BY:
-            raise ValueError(f"greedy_by must be one of {GREEDY_BY}, got {greedy_by!r}")
-        if recent_segments < 1:
-            raise ValueError(f"recent_segments must be at least 1, got {recent_segments}")
         self.n_auxiliary = n_auxiliary
         self.segment_length, self.auxiliary_segment_length = segment_length, auxiliary_segment_length
         self.initial_share, self.final_share = initial_share, final_share
         self.anneal_fraction, self.greedy_fraction = anneal_fraction, greedy_fraction
         self.preferred_share, self.preference_margin = preferred_share, preference_margin
-        self.greedy_by = greedy_by
         self.rng = np.random.default_rng(seed)
-        self.advantages = SegmentAdvantages(n_auxiliary + 1, discount, recent_segments)
+        self.advantages = SegmentAdvantages(n_auxiliary + 1, discount)
         self.start_segments(n_envs)
         self.acting_steps = np.zeros(n_auxiliary + 1, dtype=np.int64)  # per component, since training started
         self._acting_steps_at_last_pop = np.zeros(n_auxiliary + 1, dtype=np.int64)
@@ -191,15 +175,10 @@ class BehaviourSchedule:
         :return: ``[E, C]``, ``pi_o`` last, rows summing to 1
         """
         own = ratings[-1]  # [E]
-        recent = self.advantages.recent  # [C]
-        if self.greedy_by == "lead" and not np.isnan(recent[:-1]).all():
-            best_auxiliary = np.full(len(own), np.nanargmax(recent[:-1]))
-            preferred = np.full(len(own), np.nanmax(recent[:-1]) > recent[-1])
-        else:
-            best_auxiliary = ratings[:-1].argmax(axis=0)  # [E]
-            preferred = (ratings[:-1].max(axis=0) - own) / np.maximum(np.abs(own), 1e-6) > self.preference_margin
+        best_auxiliary = ratings[:-1].argmax(axis=0)  # [E]
+        preference = (ratings[:-1].max(axis=0) - own) / np.maximum(np.abs(own), 1e-6)  # [E]
         annealed = self.auxiliary_share(progress_remaining)
-        share = np.where(preferred, max(annealed, self.preferred_share), annealed)  # [E]
+        share = np.where(preference > self.preference_margin, max(annealed, self.preferred_share), annealed)  # [E]
         probabilities = np.zeros((len(own), self.n_auxiliary + 1))
         probabilities[:, -1] = 1.0 - share
         probabilities[:, :-1] += (share * (1.0 - self.greedy_fraction) / self.n_auxiliary)[:, None]
@@ -250,18 +229,12 @@ class SegmentAdvantages:
     more than ``Q_o`` expected then, even after ``pi_o`` has learnt it and no state prefers that auxiliary any more.
     ``pi_o``'s own segments are the control for the critic's bias (a truncated episode counts as ended).
 
-    ``recent`` is each component's exponential average over about its last ``recent_segments`` segments (NaN
-    before its first), which ``BehaviourSchedule`` can choose by.
-
     :param n_components: ``C``, ``pi_o`` last
     :param discount: ``gamma``
-    :param recent_segments: the memory of ``recent``, in segments
     """
 
-    def __init__(self, n_components: int, discount: float, recent_segments: int = 5):
+    def __init__(self, n_components: int, discount: float):
         self.discount = discount
-        self.recent_weight = 1.0 / recent_segments
-        self.recent = np.full(n_components, np.nan)
         # Per component, over every closed segment: count, sum and sum of squares of the advantages.
         self.count = np.zeros(n_components, dtype=np.int64)
         self.total = np.zeros(n_components)
@@ -293,9 +266,6 @@ class SegmentAdvantages:
         np.add.at(self.count, components, 1)
         np.add.at(self.total, components, advantage)
         np.add.at(self.total_squares, components, advantage**2)
-        for component, value in zip(components, advantage, strict=True):  # in order: a few segments per step at most
-            previous = self.recent[component]
-            self.recent[component] = value if np.isnan(previous) else previous + self.recent_weight * (value - previous)
         self.start_value[envs] = np.nan
 
     def lead_over_target(self) -> tuple[np.ndarray, np.ndarray]:
