@@ -221,8 +221,8 @@ class MRF(OffPolicyAlgorithm):
         ``"scheduled"``, segments acted by an auxiliary policy chosen by ``Q_o``'s rating (beyond the paper).
         ``predict`` always acts with ``pi_o``
     :param behaviour_kwargs: keyword arguments of ``sb3_mrf.mrf.transfer.BehaviourSchedule`` (``segment_length``,
-        ``initial_share``, ``final_share``, ``anneal_fraction``, ``greedy_fraction``, ``preferred_share``; its
-        ``preference_margin`` defaults to ``guide_margin``)
+        ``auxiliary_segment_length``, ``initial_share``, ``final_share``, ``anneal_fraction``, ``greedy_fraction``,
+        ``preferred_share``; its ``preference_margin`` defaults to ``guide_margin`` and its ``discount`` to ``gamma``)
     :param target_bootstrap: the target critic's bootstrap in Eq. 6: ``"own"``, SAC's ``pi_o``'s soft value, or
         ``"best"``, the best of that and ``Q_o`` at each auxiliary policy's mode, so that ``Q_o`` learns the value of
         what an auxiliary policy reaches (beyond the paper, see ``docs/mrf.md``, "Transfer")
