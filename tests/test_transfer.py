@@ -228,15 +228,6 @@ def test_an_auxiliary_acts_its_own_segment_length_and_pi_o_the_shorter_one():
     assert len(schedule.segment_starts()) == 1000
 
 
-def record_segments(advantages: SegmentAdvantages, component: int, values: list[float]) -> None:
-    """One closed one-step segment of ``component`` per value, each its advantage."""
-    for value in values:
-        advantages.start_envs(1)
-        advantages.open(np.array([0]), start_values=np.zeros(1))
-        advantages.add_rewards(np.array([value]))
-        advantages.close(np.array([0]), np.array([component]), end_values=np.zeros(1))
-
-
 def test_a_segments_advantage_is_its_discounted_return_on_r_o_minus_q_o_of_pi_o_at_its_start():
     advantages = SegmentAdvantages(n_components=2, discount=0.5)
     advantages.start_envs(2)
@@ -256,8 +247,12 @@ def test_a_segments_advantage_is_its_discounted_return_on_r_o_minus_q_o_of_pi_o_
 def test_the_lead_is_the_difference_of_mean_advantages_with_welchs_t():
     advantages = SegmentAdvantages(n_components=2, discount=0.9)
     aux, target = np.array([10.0, 12.0, 14.0]), np.array([0.0, 1.0, 2.0, 3.0])
-    record_segments(advantages, 0, list(aux))
-    record_segments(advantages, 1, list(target))
+    for component, values in ((0, aux), (1, target)):
+        for value in values:  # a one-step segment per value, ended by its episode
+            advantages.start_envs(1)
+            advantages.open(np.array([0]), start_values=np.array([0.0]))
+            advantages.add_rewards(np.array([value]))
+            advantages.close(np.array([0]), np.array([component]), end_values=np.zeros(1))
     lead, t_statistic = advantages.lead_over_target()
     expected_lead = aux.mean() - target.mean()
     expected_t = expected_lead / np.sqrt(aux.var(ddof=1) / 3 + target.var(ddof=1) / 4)
@@ -265,21 +260,6 @@ def test_the_lead_is_the_difference_of_mean_advantages_with_welchs_t():
     np.testing.assert_allclose(t_statistic, [expected_t])
     # Under 2 segments of a component there is no lead.
     assert np.isnan(SegmentAdvantages(2, 0.9).lead_over_target()[0]).all()
-
-
-def test_an_auxiliary_whose_segments_trail_pi_os_stops_being_chosen():
-    schedule = BehaviourSchedule(2, 2, initial_share=0.5, greedy_fraction=0.5, trailing_t=2.0)
-    ratings = np.array([[3.0, 3.0], [0.0, 0.0], [1.0, 1.0]])  # Q_o rates auxiliary 0 best, pi_o last
-    record_segments(schedule.advantages, 2, [0.0, 1.0, -1.0, 0.5])  # pi_o's segments: mean 0.125
-    record_segments(schedule.advantages, 0, [-50.0, -40.0, -45.0])  # auxiliary 0 trails, t far below -2
-    record_segments(schedule.advantages, 1, [-5.0, 10.0])  # auxiliary 1: no clear lead either way
-    assert schedule.choosable_auxiliaries().tolist() == [False, True]
-    # Auxiliary 1 takes the auxiliaries' whole share, greedy part included.
-    np.testing.assert_allclose(schedule.choice_probabilities(ratings, 1.0), np.tile([0.0, 0.5, 0.5], (2, 1)))
-    record_segments(schedule.advantages, 1, [-60.0, -55.0, -58.0])
-    np.testing.assert_allclose(schedule.choice_probabilities(ratings, 1.0), np.tile([0.0, 0.0, 1.0], (2, 1)))
-    # Without trailing_t every auxiliary stays choosable.
-    assert BehaviourSchedule(2, 2).choosable_auxiliaries().tolist() == [True, True]
 
 
 def test_the_schedule_closes_a_segment_with_q_o_at_the_next_start_or_at_the_episodes_end():
@@ -305,7 +285,6 @@ def test_the_schedule_closes_a_segment_with_q_o_at_the_next_start_or_at_the_epis
         (dict(anneal_fraction=0.0), "anneal_fraction must lie in"),
         (dict(greedy_fraction=1.5), "greedy_fraction must lie in"),
         (dict(discount=1.5), "discount must lie in"),
-        (dict(trailing_t=0.0), "trailing_t must be positive"),
     ],
 )
 def test_bad_schedule_settings_are_refused(kwargs, message):

@@ -58,8 +58,7 @@ HUNGRY_THIRSTY_LISTS = {"mrf_5": {"distance_shaping": False}}
 # mrf_transfer has both; mrf_transfer_best adds the target critic's best-policy bootstrap, mrf_transfer_ret the
 # episode-return bound, mrf_transfer_ret_pref that and the schedule's preferred share, and mrf_transfer_hold the
 # bound with auxiliaries that act to the episode's end once chosen (1000 steps: no benchmark episode is longer);
-# mrf_transfer_hold_sac is that with SAC's own loss on Q_o in Eq. 8's place, lambda a diagnostic only;
-# mrf_transfer_trail stops choosing an auxiliary whose segments trail pi_o's on r_o (trailing_t 2).
+# mrf_transfer_hold_sac is that with SAC's own loss on Q_o in Eq. 8's place, lambda a diagnostic only.
 TRANSFER_METHODS: dict[str, dict[str, Any]] = {
     "mrf_paper": {"transfer": "paper", "behaviour": "target", "target_bootstrap": "own"},
     "mrf_guided": {"transfer": "guided", "behaviour": "target", "target_bootstrap": "own"},
@@ -84,13 +83,6 @@ TRANSFER_METHODS: dict[str, dict[str, Any]] = {
         "behaviour": "scheduled",
         "episode_return_bound": True,
         "behaviour_kwargs": {"auxiliary_segment_length": 1000},
-        "target_objective": "sac",
-    },
-    "mrf_transfer_trail": {
-        "transfer": "guided",
-        "behaviour": "scheduled",
-        "episode_return_bound": True,
-        "behaviour_kwargs": {"auxiliary_segment_length": 1000, "trailing_t": 2.0},
         "target_objective": "sac",
     },
 }

@@ -102,8 +102,6 @@ class BehaviourSchedule:
         (0: the annealed share everywhere)
     :param preference_margin: the relative preference above which an auxiliary is preferred (MRF passes its
         ``guide_margin``)
-    :param trailing_t: leave out of the choice an auxiliary whose segments trail ``pi_o``'s on ``r_o``, with
-        Welch's t at most ``-trailing_t`` (``SegmentAdvantages.lead_over_target``); None: every auxiliary stays
     :param discount: the discount of the segments' returns in ``advantages`` (MRF passes its ``gamma``)
     :param seed: seed of the schedule's own random generator
     """
@@ -120,7 +118,6 @@ class BehaviourSchedule:
         greedy_fraction: float = 0.5,
         preferred_share: float = 0.0,
         preference_margin: float = 0.01,
-        trailing_t: float | None = None,
         discount: float = 0.99,
         seed: int | None = None,
     ):
@@ -144,14 +141,11 @@ class BehaviourSchedule:
             raise ValueError(f"preference_margin must be at least 0, got {preference_margin}")
         if not 0.0 <= discount <= 1.0:
             raise ValueError(f"discount must lie in [0, 1], got {discount}")
-        if trailing_t is not None and trailing_t <= 0.0:
-            raise ValueError(f"trailing_t must be positive (or None), got {trailing_t}")
         self.n_auxiliary = n_auxiliary
         self.segment_length, self.auxiliary_segment_length = segment_length, auxiliary_segment_length
         self.initial_share, self.final_share = initial_share, final_share
         self.anneal_fraction, self.greedy_fraction = anneal_fraction, greedy_fraction
         self.preferred_share, self.preference_margin = preferred_share, preference_margin
-        self.trailing_t = trailing_t
         self.rng = np.random.default_rng(seed)
         self.advantages = SegmentAdvantages(n_auxiliary + 1, discount)
         self.start_segments(n_envs)
@@ -181,29 +175,15 @@ class BehaviourSchedule:
         :return: ``[E, C]``, ``pi_o`` last, rows summing to 1
         """
         own = ratings[-1]  # [E]
-        chosen_from = self.choosable_auxiliaries()  # [m]
-        if not chosen_from.any():  # every auxiliary's segments trail pi_o's: pi_o acts alone
-            return np.tile(np.eye(self.n_auxiliary + 1)[-1], (len(own), 1))
-        auxiliary_ratings = np.where(chosen_from[:, None], ratings[:-1], -np.inf)  # [m, E]
-        best_auxiliary = auxiliary_ratings.argmax(axis=0)  # [E]
-        preference = (auxiliary_ratings.max(axis=0) - own) / np.maximum(np.abs(own), 1e-6)  # [E]
+        best_auxiliary = ratings[:-1].argmax(axis=0)  # [E]
+        preference = (ratings[:-1].max(axis=0) - own) / np.maximum(np.abs(own), 1e-6)  # [E]
         annealed = self.auxiliary_share(progress_remaining)
         share = np.where(preference > self.preference_margin, max(annealed, self.preferred_share), annealed)  # [E]
         probabilities = np.zeros((len(own), self.n_auxiliary + 1))
         probabilities[:, -1] = 1.0 - share
-        uniform = share * (1.0 - self.greedy_fraction) / chosen_from.sum()  # [E]
-        probabilities[:, :-1] += uniform[:, None] * chosen_from
+        probabilities[:, :-1] += (share * (1.0 - self.greedy_fraction) / self.n_auxiliary)[:, None]
         probabilities[np.arange(len(own)), best_auxiliary] += share * self.greedy_fraction
         return probabilities
-
-    def choosable_auxiliaries(self) -> np.ndarray:
-        """
-        The auxiliaries the schedule still chooses ``[m]``: all, unless ``trailing_t`` is set, which leaves out those
-        whose acting segments trail ``pi_o``'s with Welch's t at most ``-trailing_t`` (``SegmentAdvantages``).
-        """
-        if self.trailing_t is None:
-            return np.ones(self.n_auxiliary, dtype=bool)
-        return ~(self.advantages.lead_over_target()[1] <= -self.trailing_t)  # NaN (too few segments): chosen
 
     def segment_starts(self) -> np.ndarray:
         """The sub-envs whose next step starts a segment."""
