@@ -1,6 +1,7 @@
 """Transfer beyond Eq. 8: critic-guided distillation and scheduled behaviour (docs/mrf.md, "Transfer")."""
 
 import csv
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -16,7 +17,7 @@ from stable_baselines3.common.logger import configure
 from sb3_mrf import MRF, ShapingRewardWrapper
 from sb3_mrf.mrf.mrf import GaussianOutputs
 from sb3_mrf.mrf.policies import Features
-from sb3_mrf.mrf.report import verdict
+from sb3_mrf.mrf.report import ShapingReport, ShapingTermReport, verdict
 from sb3_mrf.mrf.transfer import BehaviourSchedule, SegmentAdvantages, critic_guidance, guided_distillation_loss
 
 TINY = dict(policy_kwargs=dict(net_arch=[32]), learning_starts=20, batch_size=32, buffer_size=2_000)
@@ -454,6 +455,22 @@ def test_verdict_thresholds():
     assert verdict(preferred=0.0, guide_share=0.0, similarity=float("nan")) == "unused"
     assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, acting_lead_t=2.5) == "helpful"
     assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, acting_lead_t=1.5) == "unused"
+
+
+def test_the_printed_report_shows_the_lead_with_its_t_and_nan_where_nothing_was_scheduled():
+    common = dict(return_on_r_o=99.8, preferred=0.0, guide_share=0.0, mean_lambda=0.5, similarity=0.1)
+    rows = (
+        ShapingTermReport(
+            "scheduled", acting_share=0.1, acting_lead=21.08, acting_lead_t=1.89, verdict="helpful", **common
+        ),
+        ShapingTermReport(
+            "unscheduled", acting_share=0.0, acting_lead=math.nan, acting_lead_t=math.nan, verdict="unused", **common
+        ),
+    )
+    lines = str(ShapingReport(99.8, rows)).splitlines()
+    assert lines[1].split(" | ")[4] == "acting lead (t)"
+    assert lines[2].split(" | ")[4] == "+21.08 (+1.9)"
+    assert lines[3].split(" | ")[4] == "nan"
 
 
 def test_a_policy_that_acted_better_than_pi_o_is_helpful_after_pi_o_caught_up():

@@ -86,7 +86,7 @@ class ShapingReport:
             cells = [
                 row.name,
                 *(f"{value:.2f}" for value in (row.return_on_r_o, row.preferred, row.acting_share)),
-                f"{row.acting_lead:+.2f} ({row.acting_lead_t:+.1f})",
+                "nan" if math.isnan(row.acting_lead) else f"{row.acting_lead:+.2f} ({row.acting_lead_t:+.1f})",
                 *(f"{value:.2f}" for value in (row.guide_share, row.mean_lambda)),
                 f"{row.similarity:+.2f}",
                 row.verdict,
