@@ -160,6 +160,7 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
     for i, name in enumerate(model.auxiliary_names):
         row_return, row_preferred = float(returns.get(name, math.nan)), float(preferred[i])
         row_guidance, row_similarity = float(guidance[i]), float(similarity[i])
+        row_lead_t = float(lead_t[i])
         rows.append(
             ShapingTermReport(
                 name=name,
@@ -167,13 +168,11 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
                 preferred=row_preferred,
                 acting_share=float(acting[i]),
                 acting_lead=float(lead[i]),
-                acting_lead_t=float(lead_t[i]),
+                acting_lead_t=row_lead_t,
                 guide_share=row_guidance,
                 mean_lambda=float(stats.get("lambda", nan)[i]),
                 similarity=row_similarity,
-                verdict=verdict(
-                    row_preferred, row_guidance, row_similarity, row_return, target_return, float(lead_t[i])
-                ),
+                verdict=verdict(row_preferred, row_guidance, row_similarity, row_return, target_return, row_lead_t),
             )
         )
     return ShapingReport(target_return, tuple(rows))

@@ -275,9 +275,10 @@ class SegmentAdvantages:
         """
         with np.errstate(invalid="ignore", divide="ignore"):
             mean = self.total / self.count
-            variance = (self.total_squares - self.count * mean**2) / (self.count - 1)
+            # Clipped at 0: the sums' rounding can leave a constant component's variance a hair below it.
+            variance = np.maximum((self.total_squares - self.count * mean**2) / (self.count - 1), 0.0)
             lead = mean[:-1] - mean[-1]
-            standard_error = np.sqrt(np.maximum(variance[:-1], 0.0) / self.count[:-1] + variance[-1] / self.count[-1])
+            standard_error = np.sqrt(variance[:-1] / self.count[:-1] + variance[-1] / self.count[-1])
             t_statistic = lead / standard_error
         enough = (self.count[:-1] >= 2) & (self.count[-1] >= 2)
         return np.where(enough, lead, np.nan), np.where(enough, t_statistic, np.nan)
