@@ -7,7 +7,6 @@ writes ``evaluations.npz``.
 
 import os
 from collections import deque
-from collections.abc import Callable
 from dataclasses import fields
 
 import gymnasium as gym
@@ -17,29 +16,10 @@ from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.type_aliases import GymEnv
-from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_mrf.buffers import shaping_rewards_from_infos
-from sb3_mrf.mrf.report import ShapingTermReport, evaluate_components
+from sb3_mrf.mrf.report import ShapingTermReport, evaluate_components, registered_eval_env
 from sb3_mrf.wrappers import SummedShapingWrapper
-
-
-def registered_eval_env(
-    training_env: VecEnv, seed: int | None, wrapper: Callable[[gym.Env], gym.Env] | None = None
-) -> Monitor | None:
-    """
-    A fresh copy of the training env's registered env, by its spec's id and kwargs only (the spec's recorded
-    wrappers include the zoo's ``Monitor`` and ``env_wrapper``), optionally under ``wrapper``, with a
-    ``Monitor`` on top; None when the env is not registered. Shaping wrappers leave the reward alone, so its
-    reward is ``r_o``. It is reset once with ``seed``, as the zoo seeds its eval env, so that evaluations repeat.
-    """
-    spec = training_env.get_attr("spec")[0]
-    if spec is None:
-        return None
-    env = gym.make(spec.id, **spec.kwargs)
-    eval_env = Monitor(wrapper(env) if wrapper else env)
-    eval_env.reset(seed=seed)
-    return eval_env
 
 
 class LambdaLoggerCallback(BaseCallback):

@@ -58,7 +58,9 @@ HUNGRY_THIRSTY_LISTS = {"mrf_5": {"distance_shaping": False}}
 # mrf_transfer has both; mrf_transfer_best adds the target critic's best-policy bootstrap, mrf_transfer_ret the
 # episode-return bound, mrf_transfer_ret_pref that and the schedule's preferred share, and mrf_transfer_hold the
 # bound with auxiliaries that act to the episode's end once chosen (1000 steps: no benchmark episode is longer);
-# mrf_transfer_hold_sac is that with SAC's own loss on Q_o in Eq. 8's place, lambda a diagnostic only.
+# mrf_transfer_hold_sac is that with SAC's own loss on Q_o in Eq. 8's place, lambda a diagnostic only, and
+# mrf_transfer_eval that with the evaluated guide: every 1000 steps each policy is evaluated on r_o (2 episodes),
+# and pi_o is pulled towards an auxiliary whose return beats its own.
 TRANSFER_METHODS: dict[str, dict[str, Any]] = {
     "mrf_paper": {"transfer": "paper", "behaviour": "target", "target_bootstrap": "own"},
     "mrf_guided": {"transfer": "guided", "behaviour": "target", "target_bootstrap": "own"},
@@ -84,6 +86,14 @@ TRANSFER_METHODS: dict[str, dict[str, Any]] = {
         "episode_return_bound": True,
         "behaviour_kwargs": {"auxiliary_segment_length": 1000},
         "target_objective": "sac",
+    },
+    "mrf_transfer_eval": {
+        "transfer": "guided",
+        "behaviour": "scheduled",
+        "episode_return_bound": True,
+        "behaviour_kwargs": {"auxiliary_segment_length": 1000},
+        "target_objective": "sac",
+        "guide_eval_freq": 1000,
     },
 }
 # What answers "does transfer beat the baselines": the three SAC baselines, the paper, and the candidates for the

@@ -48,12 +48,13 @@ from sb3_mrf.mrf.policies import (
     sample_squashed_gaussian,
     squashed_gaussian_log_prob,
 )
-from sb3_mrf.mrf.report import ShapingReport, evaluate_components, shaping_report
+from sb3_mrf.mrf.report import ShapingReport, evaluate_components, registered_eval_env, shaping_report
 from sb3_mrf.mrf.transfer import (
     BEHAVIOURS,
     TARGET_BOOTSTRAPS,
     TRANSFERS,
     BehaviourSchedule,
+    EvaluatedGuide,
     Guidance,
     critic_guidance,
     guided_distillation_loss,
@@ -217,6 +218,14 @@ class MRF(OffPolicyAlgorithm):
     :param guide_coef: the largest weight ``beta`` of the guided pull
     :param guide_margin: the preference of ``Q_o`` for the guide's action over ``pi_o``'s, relative to the batch's
         mean ``|Q_o|``, below which a state is not guided
+    :param guide_eval_freq: under ``transfer="guided"``, evaluate every policy on ``r_o`` each ``guide_eval_freq``
+        environment steps, and pull ``pi_o`` on every state towards the auxiliary whose return beats its own by more
+        than 10% (``sb3_mrf.mrf.transfer.EvaluatedGuide``); 0 (default): the critic's guide alone. The evaluation
+        episodes do not enter the replay buffer or ``num_timesteps`` (beyond the paper, see ``docs/mrf.md``,
+        "Transfer")
+    :param guide_eval_episodes: deterministic episodes per policy and evaluation
+    :param guide_eval_env: the env of those evaluations, whose reward is ``r_o``; None: a fresh copy of the
+        training env's registered env (not saved with the model)
     :param behaviour: which policies act in the env during training: ``"target"``, ``pi_o`` alone (the paper), or
         ``"scheduled"``, segments acted by an auxiliary policy chosen by ``Q_o``'s rating (beyond the paper).
         ``predict`` always acts with ``pi_o``
@@ -282,6 +291,9 @@ class MRF(OffPolicyAlgorithm):
         diagnostic_interval: int = 250,
         guide_coef: float = 10.0,
         guide_margin: float = 0.01,
+        guide_eval_freq: int = 0,
+        guide_eval_episodes: int = 2,
+        guide_eval_env: GymEnv | None = None,
         behaviour: str = "target",
         behaviour_kwargs: dict[str, Any] | None = None,
         target_bootstrap: str = "own",
@@ -318,6 +330,15 @@ class MRF(OffPolicyAlgorithm):
         for name, value in (("guide_coef", guide_coef), ("guide_margin", guide_margin)):
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not (isinstance(guide_eval_freq, int | np.integer) and guide_eval_freq >= 0):
+            raise ValueError(f"guide_eval_freq must be a whole number of steps >= 0 (0: off), got {guide_eval_freq!r}")
+        if guide_eval_freq > 0 and transfer != "guided":
+            raise ValueError(
+                f"guide_eval_freq pulls pi_o through the guided loss, which transfer={transfer!r} does not have: use "
+                "transfer='guided', or guide_eval_freq=0."
+            )
+        if not (isinstance(guide_eval_episodes, int | np.integer) and guide_eval_episodes >= 1):
+            raise ValueError(f"guide_eval_episodes must be a whole number >= 1, got {guide_eval_episodes!r}")
         if target_bootstrap not in TARGET_BOOTSTRAPS:
             raise ValueError(
                 f"target_bootstrap must be one of {TARGET_BOOTSTRAPS} ('own' is SAC's, Eq. 6), got {target_bootstrap!r}"
@@ -368,12 +389,16 @@ class MRF(OffPolicyAlgorithm):
         self.diagnostic_interval = diagnostic_interval
         self.guide_coef = guide_coef
         self.guide_margin = guide_margin
+        self.guide_eval_freq = guide_eval_freq
+        self.guide_eval_episodes = guide_eval_episodes
+        self.guide_eval_env = guide_eval_env
         self.behaviour = behaviour
         self.behaviour_kwargs = dict(behaviour_kwargs or {})
         self.target_bootstrap = target_bootstrap
         self.episode_return_bound = episode_return_bound
-        # Built by `_setup_model`; a loaded model keeps the one it was saved with.
+        # Built by `_setup_model`; a loaded model keeps the ones it was saved with.
         self.behaviour_schedule: BehaviourSchedule | None = None
+        self.evaluated_guide: EvaluatedGuide | None = None
         self.original_reward_auxiliary = original_reward_auxiliary
         self.critic_diversity_coef = critic_diversity_coef
         self.log_ent_coef: th.Tensor | None = None
@@ -492,6 +517,8 @@ class MRF(OffPolicyAlgorithm):
                 seed=int(np.random.randint(2**31)),
                 **{"preference_margin": self.guide_margin, "discount": self.gamma, **self.behaviour_kwargs},
             )
+        if self.guide_eval_freq > 0 and self.n_auxiliary > 0 and self.evaluated_guide is None:
+            self.evaluated_guide = EvaluatedGuide(self.guide_eval_freq)
         self._restore_saved_rng_states()
 
     def _restore_saved_rng_states(self) -> None:
@@ -1012,8 +1039,32 @@ class MRF(OffPolicyAlgorithm):
         if self.transfer == "paper":
             return None
         guidance = critic_guidance(self.rate_component_actions(features, outputs), self.guide_coef, self.guide_margin)
+        if self.evaluated_guide is not None:
+            guidance = self.evaluated_guide.overlay(guidance)
         diagnostics.update(guidance_diagnostics(guidance, self.n_auxiliary))
         return guided_distillation_loss(self._kl_to_auxiliaries(outputs), guidance)
+
+    def _evaluate_guide(self) -> None:
+        """Evaluate every policy on ``r_o`` for the evaluated guide (``EvaluatedGuide``), and log the returns."""
+        assert self.evaluated_guide is not None
+        if self.guide_eval_env is None:
+            self.guide_eval_env = registered_eval_env(self.env, self.seed)
+            if self.guide_eval_env is None:
+                raise ValueError(
+                    "guide_eval_freq evaluates every policy on an env whose reward is r_o, and the training env is not "
+                    "registered with gymnasium: pass guide_eval_env=..., or set guide_eval_freq=0."
+                )
+        if self.guide_eval_env.observation_space != self.observation_space:
+            raise ValueError(
+                f"guide_eval_env observes {self.guide_eval_env.observation_space}, the model "
+                f"{self.observation_space}: pass guide_eval_env=... wrapped as the training env is."
+            )
+        returns = evaluate_components(self, self.guide_eval_env, self.guide_eval_episodes)
+        in_component_order = np.array([returns[name] for name in self.component_names])  # pi_o last
+        self.evaluated_guide.update(in_component_order, self.guide_coef, self.num_timesteps)
+        for name, value in returns.items():
+            self.logger.record(f"eval/guide_return/{name}", value)
+        self.logger.record("train/evaluated_guide_weight", self.evaluated_guide.weight)
 
     def rate_component_actions(
         self, features: Features, outputs: PolicyOutputs | None = None, critic: ComponentCritics | None = None
@@ -1078,6 +1129,8 @@ class MRF(OffPolicyAlgorithm):
         - the temperatures (step 5) use the log-probabilities of the policy step's samples, and ``alpha_o``
           is then capped (``_cap_target_temperature``).
         """
+        if self.evaluated_guide is not None and self.evaluated_guide.due(self.num_timesteps):
+            self._evaluate_guide()
         self.policy.set_training_mode(True)
         optimizers = [self.actor.optimizer, self.critic.optimizer]
         if self.lambda_net is not None:
@@ -1290,6 +1343,7 @@ class MRF(OffPolicyAlgorithm):
             "critic_target",
             "lambda_net",
             "fusion_stats",
+            "guide_eval_env",
             "batch_norm_stats",
             "batch_norm_stats_target",
         ]

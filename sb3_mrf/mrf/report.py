@@ -1,13 +1,17 @@
 """The shaping report: what each shaping term did for the target policy, measured, with a verdict."""
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.type_aliases import GymEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from sb3_mrf.mrf.transfer import critic_guidance
 
@@ -96,12 +100,46 @@ class ShapingReport:
 
 
 def evaluate_components(model: "MRF", eval_env: GymEnv, n_eval_episodes: int = 5) -> dict[str, float]:
-    """Every component's policy, deterministic, on ``eval_env`` (whose reward is ``r_o``): mean return by name."""
+    """
+    Every component's policy, deterministic, on ``eval_env`` (whose reward is ``r_o``): mean return by name.
+
+    Where the model learns under ``VecNormalize`` and ``eval_env`` is not one, its observations are normalised with
+    the training statistics, as the policies read them (its rewards stay raw).
+    """
+    training_normalization = model.get_vec_normalize_env()
+    if training_normalization is not None and not isinstance(eval_env, VecNormalize):
+        eval_env = normalized_like(training_normalization, eval_env)
     returns = {}
     for component, name in enumerate(model.component_names):
         with model.policy.acting_as(component):
             returns[name], _ = evaluate_policy(model, eval_env, n_eval_episodes=n_eval_episodes)
     return {name: float(value) for name, value in returns.items()}
+
+
+def normalized_like(training: VecNormalize, env: GymEnv) -> VecNormalize:
+    """``env`` under a frozen ``VecNormalize`` that reads the training statistics, its rewards left raw."""
+    vec_env = env if isinstance(env, VecEnv) else DummyVecEnv([lambda: env])
+    normalized = VecNormalize(vec_env, training=False, norm_obs=training.norm_obs, norm_reward=False)
+    normalized.obs_rms, normalized.clip_obs, normalized.epsilon = training.obs_rms, training.clip_obs, training.epsilon
+    return normalized
+
+
+def registered_eval_env(
+    training_env: VecEnv, seed: int | None, wrapper: Callable[[gym.Env], gym.Env] | None = None
+) -> Monitor | None:
+    """
+    A fresh copy of the training env's registered env, by its spec's id and kwargs only (the spec's recorded
+    wrappers include the zoo's ``Monitor`` and ``env_wrapper``), optionally under ``wrapper``, with a
+    ``Monitor`` on top; None when the env is not registered. Shaping wrappers leave the reward alone, so its
+    reward is ``r_o``. It is reset once with ``seed``, as the zoo seeds its eval env, so that evaluations repeat.
+    """
+    spec = training_env.get_attr("spec")[0]
+    if spec is None:
+        return None
+    env = gym.make(spec.id, **spec.kwargs)
+    eval_env = Monitor(wrapper(env) if wrapper else env)
+    eval_env.reset(seed=seed)
+    return eval_env
 
 
 def verdict(

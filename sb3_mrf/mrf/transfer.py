@@ -54,8 +54,12 @@ def critic_guidance(ratings: th.Tensor, coef: float, margin: float) -> Guidance:
     scale = own.abs().mean().clamp(min=1e-6)
     preference = (ratings[:-1] - own) / scale  # [m, B]
     best_preference, guide = preference.max(dim=0)  # [B], [B]
-    weight = coef * ((best_preference - margin) / max(margin, 1e-6)).clamp(0.0, 1.0)  # [B]
-    return Guidance(guide, weight, (preference > margin).to(ratings.dtype))
+    return Guidance(guide, guide_weight(best_preference, coef, margin), (preference > margin).to(ratings.dtype))
+
+
+def guide_weight(preference: th.Tensor, coef: float, margin: float) -> th.Tensor:
+    """``beta = coef * clip((p - margin) / margin, 0, 1)``: 0 up to the margin, ``coef`` from twice the margin."""
+    return coef * ((preference - margin) / max(margin, 1e-6)).clamp(0.0, 1.0)
 
 
 def guided_distillation_loss(kl_to_aux: th.Tensor, guidance: Guidance) -> th.Tensor:
@@ -66,6 +70,59 @@ def guided_distillation_loss(kl_to_aux: th.Tensor, guidance: Guidance) -> th.Ten
     """
     kl_to_guide = kl_to_aux.gather(0, guidance.guide.unsqueeze(0)).squeeze(0)  # [B]
     return (guidance.weight * kl_to_guide).mean()
+
+
+class EvaluatedGuide:
+    """
+    A guide for the whole policy, from periodic evaluations on ``r_o``: the auxiliary whose return beats ``pi_o``'s.
+
+    ``critic_guidance`` rates one action at a time. Where one step changes little, ``Q_o`` rates every action of a
+    state nearly alike, and cannot see what a whole policy does: on the paper's Mountain Car (``gamma`` 0.9999)
+    ``Q_o`` rated both auxiliaries' actions within 0.5% of ``pi_o``'s at every state of their rollouts, under the 1%
+    margin, while both auxiliary policies reached the goal (93.5 and 55.1 on ``r_o``) and ``pi_o`` idled at the
+    bottom (-14.5). An evaluation compares the policies themselves. Where the best auxiliary's deterministic return
+    on ``r_o`` beats ``pi_o``'s by more than ``margin``, relative to the larger of the two magnitudes, ``pi_o`` is
+    pulled towards it on every state, with ``guide_weight``'s ramp, until an evaluation finds ``pi_o`` as good. At
+    ``r_o``'s optimum no auxiliary's return beats ``pi_o``'s, so nothing pulls.
+
+    :param eval_freq: environment steps between evaluations
+    :param margin: the relative lead of an auxiliary's return over ``pi_o``'s below which nothing pulls
+    """
+
+    def __init__(self, eval_freq: int, margin: float = 0.1):
+        if not (isinstance(eval_freq, int | np.integer) and eval_freq >= 1):
+            raise ValueError(f"eval_freq must be a whole number of steps >= 1, got {eval_freq!r}")
+        if not 0.0 < margin < 1.0:
+            raise ValueError(f"margin must lie in (0, 1), got {margin}")
+        self.eval_freq, self.margin = int(eval_freq), margin
+        self.next_evaluation = self.eval_freq
+        self.guide, self.weight = 0, 0.0  # the auxiliary that pulls pi_o on every state, and its weight beta
+        self.returns: np.ndarray | None = None  # every component's return at the last evaluation, pi_o last
+
+    def due(self, num_timesteps: int) -> bool:
+        """Whether an evaluation is due at ``num_timesteps``."""
+        return num_timesteps >= self.next_evaluation
+
+    def update(self, returns: np.ndarray, coef: float, num_timesteps: int) -> None:
+        """
+        Take an evaluation's returns on ``r_o``, every component's, ``pi_o`` last ``[C]``, and schedule the next one.
+
+        :param coef: the largest weight ``beta`` (MRF passes its ``guide_coef``)
+        """
+        own, best = returns[-1], int(np.argmax(returns[:-1]))
+        preference = (returns[best] - own) / max(abs(returns[best]), abs(own), 1e-6)
+        self.guide, self.weight = best, float(guide_weight(th.tensor(preference), coef, self.margin))
+        self.returns = np.asarray(returns, dtype=np.float64)
+        self.next_evaluation = num_timesteps + self.eval_freq
+
+    def overlay(self, guidance: Guidance) -> Guidance:
+        """``guidance`` with this guide and weight on every state where it outweighs the critic's guide."""
+        if self.weight == 0.0:
+            return guidance
+        outweighs = guidance.weight < self.weight  # [B]
+        guide = th.where(outweighs, th.full_like(guidance.guide, self.guide), guidance.guide)
+        weight = th.where(outweighs, th.full_like(guidance.weight, self.weight), guidance.weight)
+        return Guidance(guide, weight, guidance.preferred)
 
 
 class BehaviourSchedule:
