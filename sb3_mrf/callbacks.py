@@ -9,16 +9,13 @@ import os
 from collections import deque
 from dataclasses import fields
 
-import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_mrf.buffers import shaping_rewards_from_infos
-from sb3_mrf.mrf.report import ShapingTermReport, evaluate_components, registered_eval_env
+from sb3_mrf.mrf.report import ShapingTermReport, evaluate_components, monitored, registered_eval_env
 from sb3_mrf.wrappers import SummedShapingWrapper
 
 
@@ -66,9 +63,8 @@ class LambdaLoggerCallback(BaseCallback):
         self._reported = False
 
     def _init_callback(self) -> None:
-        # As SB3's EvalCallback: episode returns are read off a Monitor, so that no wrapper alters them.
-        if isinstance(self.eval_env, gym.Env) and not is_wrapped(self.eval_env, Monitor):
-            self.eval_env = Monitor(self.eval_env)
+        if self.eval_env is not None:
+            self.eval_env = monitored(self.eval_env)
         self._running_shaping = np.zeros((self.training_env.num_envs, len(self.model.shaping_names)))
         self._episode_shaping: deque[np.ndarray] = deque(maxlen=self.model._stats_window_size)
         self._episode_returns: deque[float] = deque(maxlen=self.model._stats_window_size)

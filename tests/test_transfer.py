@@ -12,13 +12,20 @@ from gymnasium import spaces
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
 from sb3_mrf import MRF, ShapingRewardWrapper
 from sb3_mrf.mrf.mrf import GaussianOutputs
 from sb3_mrf.mrf.policies import Features
 from sb3_mrf.mrf.report import ShapingReport, ShapingTermReport, verdict
-from sb3_mrf.mrf.transfer import BehaviourSchedule, SegmentAdvantages, critic_guidance, guided_distillation_loss
+from sb3_mrf.mrf.transfer import (
+    BehaviourSchedule,
+    EvaluatedGuide,
+    SegmentAdvantages,
+    critic_guidance,
+    guided_distillation_loss,
+)
 
 TINY = dict(policy_kwargs=dict(net_arch=[32]), learning_starts=20, batch_size=32, buffer_size=2_000)
 
@@ -96,6 +103,103 @@ def test_guided_pull_is_the_weighted_kl_to_each_states_guide():
     assert guided_distillation_loss(kl_to_aux, guidance).item() == pytest.approx((1.0 + 2.0) / 2)
 
 
+# ------------------------------------------------------------------- the evaluated guide
+
+
+def test_the_evaluated_guide_pulls_towards_the_best_auxiliary_past_the_margin_and_fades_once_pi_o_catches_up():
+    guide = EvaluatedGuide(eval_freq=1_000, margin=0.1, decay=0.5)
+    assert not guide.due(999) and guide.due(1_000)
+    guide.update(np.array([50.0, 93.0, -14.0]), coef=10.0, num_timesteps=1_000)  # lead 107 / 93: past 2 margins
+    assert (guide.guide, guide.weight, guide.next_evaluation) == (1, pytest.approx(10.0), 2_000)
+    guide.update(np.array([95.0, 50.0, 77.9]), coef=10.0, num_timesteps=2_000)  # lead 0.18: up the ramp, 0.8 of it
+    assert (guide.guide, guide.weight) == (0, pytest.approx(8.0))
+    guide.update(np.array([95.0, 50.0, 90.0]), coef=10.0, num_timesteps=3_000)  # lead 0.05, within the margin
+    assert (guide.guide, guide.weight) == (0, pytest.approx(4.0))  # the last guide's pull, halved
+    guide.update(np.array([-3.0, -2.0, -1.0]), coef=10.0, num_timesteps=4_000)  # pi_o is the best
+    assert (guide.guide, guide.weight) == (0, pytest.approx(2.0))
+    for step in range(5_000, 60_000, 1_000):
+        guide.update(np.array([-3.0, -2.0, -1.0]), coef=10.0, num_timesteps=step)
+    assert guide.weight < 1e-10  # at r_o's optimum the pull vanishes
+
+
+def test_the_evaluated_guide_overrides_the_critics_guide_only_where_it_outweighs_it():
+    ratings = th.tensor([[0.0, -2.0, -1.0], [-2.0, 0.0, -1.0], [-1.0, -1.0, -1.0]])  # critic guides: 0, 1, none
+    critic = critic_guidance(ratings, coef=10.0, margin=0.01)  # weights 10, 10, 0
+    guide = EvaluatedGuide(eval_freq=1)
+    assert guide.overlay(critic) is critic  # never evaluated: no pull
+    guide.guide, guide.weight = 1, 4.0
+    overlaid = guide.overlay(critic)
+    assert overlaid.guide.tolist() == [0, 1, 1]
+    assert overlaid.weight.tolist() == pytest.approx([10.0, 10.0, 4.0])
+    kl_to_aux = th.tensor([[1.0, 5.0, 3.0], [7.0, 2.0, 6.0]])
+    assert guided_distillation_loss(kl_to_aux, overlaid).item() == pytest.approx((10 * 1.0 + 10 * 2.0 + 4 * 6.0) / 3)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(eval_freq=0), "eval_freq must be a whole number of steps >= 1"),
+        (dict(eval_freq=100, margin=0.0), "margin must lie in"),
+        (dict(eval_freq=100, decay=1.0), "decay must lie in"),
+    ],
+)
+def test_bad_evaluated_guide_settings_are_refused(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        EvaluatedGuide(**kwargs)
+
+
+def test_the_evaluated_guide_needs_an_env_it_can_evaluate_on():
+    model = MRF("MlpPolicy", far_goal_env(), transfer="guided", guide_eval_freq=50, seed=0, **TINY)
+    with pytest.raises(ValueError, match="the training env is not registered with gymnasium: pass guide_eval_env"):
+        model.learn(100)
+    other = gym.make("RandomWalk-v0")
+    model = MRF("MlpPolicy", far_goal_env(), transfer="guided", guide_eval_freq=50, guide_eval_env=other, **TINY)
+    with pytest.raises(ValueError, match=r"guide_eval_env observes Box.* wrapped as the training env is"):
+        model.learn(100)
+
+
+def test_the_evaluated_guide_is_logged_and_survives_save_and_load(tmp_path):
+    model = MRF("MlpPolicy", "RandomWalk-v0", transfer="guided", guide_eval_freq=100, seed=0, **TINY)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(300)
+    guide = model.evaluated_guide
+    assert guide.returns is not None and len(guide.returns) == len(model.component_names)
+    assert guide.next_evaluation > 200
+    with open(tmp_path / "progress.csv") as log:
+        columns = next(csv.reader(log))
+    assert {"eval/guide_return/target", "eval/guide_return/away", "train/evaluated_guide_weight"} <= set(columns)
+    model.save(tmp_path / "model")
+    loaded = MRF.load(tmp_path / "model", env=gym.make("RandomWalk-v0"))
+    assert loaded.guide_eval_env is None  # not saved: rebuilt from the registered env at the next evaluation
+    assert (loaded.evaluated_guide.guide, loaded.evaluated_guide.weight) == (guide.guide, guide.weight)
+    np.testing.assert_array_equal(loaded.evaluated_guide.returns, guide.returns)
+    assert loaded.evaluated_guide.next_evaluation == guide.next_evaluation
+
+
+def test_evaluations_under_vec_normalize_read_normalised_observations():
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from sb3_mrf.mrf.report import evaluate_components, normalized_like
+
+    def seeded_pendulum() -> DummyVecEnv:
+        env = DummyVecEnv([lambda: zero_shaping(gym.make("Pendulum-v1"))])
+        env.seed(1)
+        return env
+
+    training = VecNormalize(make_vec_env("Pendulum-v1", seed=0, wrapper_class=zero_shaping), norm_reward=False)
+    model = MRF("MlpPolicy", training, seed=0, **TINY).learn(200)
+    training.obs_rms.mean += 5.0  # statistics far from the raw observations: a raw evaluation would differ
+    frozen = normalized_like(training, seeded_pendulum())
+    assert frozen.obs_rms is training.obs_rms and not frozen.training and not frozen.norm_reward
+    expected = evaluate_components(model, frozen, n_eval_episodes=1)  # a VecNormalize is evaluated on as it is
+    assert evaluate_components(model, seeded_pendulum(), n_eval_episodes=1) == pytest.approx(expected)
+    with model.policy.acting_as(-1):
+        unnormalised, _ = evaluate_policy(model, seeded_pendulum(), n_eval_episodes=1)
+    assert unnormalised != pytest.approx(expected["target"])
+
+
 @settings(max_examples=50, deadline=None)
 @given(
     modes=arrays(np.float32, (4, 3, 1), elements=st.floats(-0.875, 0.875, width=32)),
@@ -124,6 +228,10 @@ def test_the_guide_is_never_the_auxiliary_whose_action_q_o_rates_lowest(modes, b
 
 def _zero(obs: Any, action: Any, next_obs: Any, info: Any) -> float:
     return 0.0
+
+
+def zero_shaping(env: gym.Env) -> ShapingRewardWrapper:
+    return ShapingRewardWrapper(env, {"a": _zero})
 
 
 @pytest.mark.parametrize("env_id", ["RandomWalk-v0", "Pendulum-v1"])
@@ -300,6 +408,9 @@ def test_bad_schedule_settings_are_refused(kwargs, message):
         (dict(behaviour="mixed"), "behaviour must be one of"),
         (dict(guide_coef=-1.0), "guide_coef must be a finite number"),
         (dict(guide_margin=float("nan")), "guide_margin must be a finite number"),
+        (dict(guide_eval_freq=-1), "guide_eval_freq must be a whole number of steps >= 0"),
+        (dict(guide_eval_freq=100), "guide_eval_freq pulls pi_o through the guided loss, which transfer='paper'"),
+        (dict(transfer="guided", guide_eval_episodes=0), "guide_eval_episodes must be a whole number >= 1"),
     ],
 )
 def test_bad_transfer_settings_are_refused(kwargs, message):
@@ -378,6 +489,52 @@ def test_pi_o_finds_a_goal_that_only_an_auxiliary_policy_reaches(transfer, behav
     )
     model.learn(3_000)
     assert reaches_goal(model) is reaches
+
+
+class EvaluatedReturns(BaseCallback):
+    """``pi_o``'s return at each of the evaluated guide's evaluations."""
+
+    def __init__(self):
+        super().__init__()
+        self.target_returns: dict[int, float] = {}
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_start(self) -> None:
+        guide = self.model.evaluated_guide
+        if guide.returns is not None:
+            self.target_returns[guide.next_evaluation - guide.eval_freq] = float(guide.returns[-1])
+
+
+def test_the_evaluated_guide_passes_on_a_goal_that_q_o_has_never_seen():
+    """
+    Only ``pi_o`` acts, and its own sampled actions do not reach the goal, so ``Q_o`` never sees it and the critic's
+    guide prefers nothing; the ``progress`` policy learns off-policy to walk there, and an evaluation shows it.
+    """
+    options = dict(
+        transfer="guided",
+        learning_rate=3e-3,
+        gamma=0.95,
+        seed=0,
+        policy_kwargs=dict(net_arch=[32]),
+        learning_starts=100,
+        batch_size=64,
+    )
+    critic_guide_alone = MRF("MlpPolicy", far_goal_env(), **options).learn(2_000)
+    assert not reaches_goal(critic_guide_alone)
+    evaluations = EvaluatedReturns()
+    model = MRF(
+        "MlpPolicy",
+        far_goal_env(),
+        guide_eval_freq=250,
+        guide_eval_env=far_goal_env(),
+        guide_eval_episodes=1,
+        **options,
+    )
+    model.learn(1_000, callback=evaluations)
+    assert evaluations.target_returns[250] == 0.0  # pi_o did not reach the goal before the first pull
+    assert 10.0 in list(evaluations.target_returns.values())[1:]  # and did once pulled
 
 
 # ------------------------------------------------------------------- the target critic's bootstrap

@@ -48,7 +48,7 @@ from sb3_mrf.mrf.policies import (
     sample_squashed_gaussian,
     squashed_gaussian_log_prob,
 )
-from sb3_mrf.mrf.report import ShapingReport, evaluate_components, registered_eval_env, shaping_report
+from sb3_mrf.mrf.report import ShapingReport, evaluate_components, monitored, registered_eval_env, shaping_report
 from sb3_mrf.mrf.transfer import (
     BEHAVIOURS,
     TARGET_BOOTSTRAPS,
@@ -1054,6 +1054,7 @@ class MRF(OffPolicyAlgorithm):
                     "guide_eval_freq evaluates every policy on an env whose reward is r_o, and the training env is not "
                     "registered with gymnasium: pass guide_eval_env=..., or set guide_eval_freq=0."
                 )
+        self.guide_eval_env = monitored(self.guide_eval_env)
         if self.guide_eval_env.observation_space != self.observation_space:
             raise ValueError(
                 f"guide_eval_env observes {self.guide_eval_env.observation_space}, the model "

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import gymnasium as gym
 import numpy as np
 import torch as th
+from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.type_aliases import GymEnv
@@ -122,6 +123,13 @@ def normalized_like(training: VecNormalize, env: GymEnv) -> VecNormalize:
     normalized = VecNormalize(vec_env, training=False, norm_obs=training.norm_obs, norm_reward=False)
     normalized.obs_rms, normalized.clip_obs, normalized.epsilon = training.obs_rms, training.clip_obs, training.epsilon
     return normalized
+
+
+def monitored(env: GymEnv) -> GymEnv:
+    """As SB3's ``EvalCallback``: a gym env under a ``Monitor``, whose episode returns no other wrapper alters."""
+    if isinstance(env, gym.Env) and not is_wrapped(env, Monitor):
+        return Monitor(env)
+    return env
 
 
 def registered_eval_env(

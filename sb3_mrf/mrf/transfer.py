@@ -89,12 +89,14 @@ class EvaluatedGuide:
     :param margin: the relative lead of an auxiliary's return over ``pi_o``'s below which nothing pulls
     """
 
-    def __init__(self, eval_freq: int, margin: float = 0.1):
+    def __init__(self, eval_freq: int, margin: float = 0.1, decay: float = 0.5):
         if not (isinstance(eval_freq, int | np.integer) and eval_freq >= 1):
             raise ValueError(f"eval_freq must be a whole number of steps >= 1, got {eval_freq!r}")
         if not 0.0 < margin < 1.0:
             raise ValueError(f"margin must lie in (0, 1), got {margin}")
-        self.eval_freq, self.margin = int(eval_freq), margin
+        if not 0.0 <= decay < 1.0:
+            raise ValueError(f"decay must lie in [0, 1), got {decay}")
+        self.eval_freq, self.margin, self.decay = int(eval_freq), margin, decay
         self.next_evaluation = self.eval_freq
         self.guide, self.weight = 0, 0.0  # the auxiliary that pulls pi_o on every state, and its weight beta
         self.returns: np.ndarray | None = None  # every component's return at the last evaluation, pi_o last
@@ -111,7 +113,11 @@ class EvaluatedGuide:
         """
         own, best = returns[-1], int(np.argmax(returns[:-1]))
         preference = (returns[best] - own) / max(abs(returns[best]), abs(own), 1e-6)
-        self.guide, self.weight = best, float(guide_weight(th.tensor(preference), coef, self.margin))
+        weight = float(guide_weight(th.tensor(preference), coef, self.margin))
+        if weight >= self.decay * self.weight:
+            self.guide, self.weight = best, weight
+        else:  # pi_o has caught up: the pull fades, so that Q_o learns what pi_o now does before SAC's loss moves it
+            self.weight *= self.decay
         self.returns = np.asarray(returns, dtype=np.float64)
         self.next_evaluation = num_timesteps + self.eval_freq
 
