@@ -6,7 +6,8 @@ mechanisms under which ``r_o``'s optimum stays the optimum fix this:
 
 - critic-guided distillation (CUP, Zhang et al. 2022; the Q-filter of Nair et al. 2018): ``pi_o`` is pulled
   towards an auxiliary policy only where the target critic ``Q_o``, learned on ``r_o`` alone, rates that policy's
-  action above ``pi_o``'s own, and the pull fades as the preference does;
+  action above ``pi_o``'s own, and the pull fades as the preference does; with ``EvaluatedGuide``, also on every
+  state towards an auxiliary policy whose evaluated return on ``r_o`` beats ``pi_o``'s;
 - scheduled behaviour (SAC-X, Riedmiller et al. 2018): segments of each episode are acted by an auxiliary
   policy, so that what it can reach enters the shared replay buffer and ``Q_o`` learns its value;
 - and, in ``MRF._best_policy_bootstrap``, the target critic's bootstrap over the set of policies, so that ``Q_o``
