@@ -107,7 +107,7 @@ def test_guided_pull_is_the_weighted_kl_to_each_states_guide():
 
 
 def test_the_evaluated_guide_pulls_towards_the_best_auxiliary_past_the_margin_and_fades_once_pi_o_catches_up():
-    guide = EvaluatedGuide(eval_freq=1_000, margin=0.1, decay=0.5)
+    guide = EvaluatedGuide(n_auxiliary=2, eval_freq=1_000, margin=0.1, decay=0.5)
     assert not guide.due(999) and guide.due(1_000)
     guide.update(np.array([50.0, 93.0, -14.0]), coef=10.0, num_timesteps=1_000)  # lead 107 / 93: past 2 margins
     assert (guide.guide, guide.weight, guide.next_evaluation) == (1, pytest.approx(10.0), 2_000)
@@ -117,6 +117,7 @@ def test_the_evaluated_guide_pulls_towards_the_best_auxiliary_past_the_margin_an
     assert (guide.guide, guide.weight) == (0, pytest.approx(4.0))  # the last guide's pull, halved
     guide.update(np.array([-3.0, -2.0, -1.0]), coef=10.0, num_timesteps=4_000)  # pi_o is the best
     assert (guide.guide, guide.weight) == (0, pytest.approx(2.0))
+    np.testing.assert_allclose(guide.pull_shares(), [1 / 4, 1 / 4])  # each was ahead at one of 4 evaluations
     for step in range(5_000, 60_000, 1_000):
         guide.update(np.array([-3.0, -2.0, -1.0]), coef=10.0, num_timesteps=step)
     assert guide.weight < 1e-10  # at r_o's optimum the pull vanishes
@@ -125,7 +126,7 @@ def test_the_evaluated_guide_pulls_towards_the_best_auxiliary_past_the_margin_an
 def test_the_evaluated_guide_overrides_the_critics_guide_only_where_it_outweighs_it():
     ratings = th.tensor([[0.0, -2.0, -1.0], [-2.0, 0.0, -1.0], [-1.0, -1.0, -1.0]])  # critic guides: 0, 1, none
     critic = critic_guidance(ratings, coef=10.0, margin=0.01)  # weights 10, 10, 0
-    guide = EvaluatedGuide(eval_freq=1)
+    guide = EvaluatedGuide(n_auxiliary=2, eval_freq=1)
     assert guide.overlay(critic) is critic  # never evaluated: no pull
     guide.guide, guide.weight = 1, 4.0
     overlaid = guide.overlay(critic)
@@ -145,7 +146,7 @@ def test_the_evaluated_guide_overrides_the_critics_guide_only_where_it_outweighs
 )
 def test_bad_evaluated_guide_settings_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
-        EvaluatedGuide(**kwargs)
+        EvaluatedGuide(n_auxiliary=2, **kwargs)
 
 
 def test_the_evaluated_guide_needs_an_env_it_can_evaluate_on():
@@ -173,6 +174,10 @@ def test_the_evaluated_guide_is_logged_and_survives_save_and_load(tmp_path):
     assert loaded.guide_eval_env is None  # not saved: rebuilt from the registered env at the next evaluation
     assert (loaded.evaluated_guide.guide, loaded.evaluated_guide.weight) == (guide.guide, guide.weight)
     np.testing.assert_array_equal(loaded.evaluated_guide.returns, guide.returns)
+    np.testing.assert_array_equal(loaded.evaluated_guide.pulls, guide.pulls)
+    assert guide.evaluations == 3  # at 100, 200 and 300 steps: train runs at every step
+    rows = model.shaping_report().rows
+    np.testing.assert_allclose([row.evaluated_pulls for row in rows], guide.pull_shares())
     assert loaded.evaluated_guide.next_evaluation == guide.next_evaluation
 
 
@@ -612,10 +617,14 @@ def test_verdict_thresholds():
     assert verdict(preferred=0.0, guide_share=0.0, similarity=float("nan")) == "unused"
     assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, acting_lead_t=2.5) == "helpful"
     assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, acting_lead_t=1.5) == "unused"
+    assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, evaluated_pulls=0.1) == "helpful"
+    assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, evaluated_pulls=0.04) == "unused"
 
 
 def test_the_printed_report_shows_the_lead_with_its_t_and_nan_where_nothing_was_scheduled():
-    common = dict(return_on_r_o=99.8, preferred=0.0, guide_share=0.0, mean_lambda=0.5, similarity=0.1)
+    common = dict(
+        return_on_r_o=99.8, preferred=0.0, guide_share=0.0, evaluated_pulls=0.0, mean_lambda=0.5, similarity=0.1
+    )
     rows = (
         ShapingTermReport(
             "scheduled", acting_share=0.1, acting_lead=21.08, acting_lead_t=1.89, verdict="helpful", **common

@@ -518,7 +518,7 @@ class MRF(OffPolicyAlgorithm):
                 **{"preference_margin": self.guide_margin, "discount": self.gamma, **self.behaviour_kwargs},
             )
         if self.guide_eval_freq > 0 and self.n_auxiliary > 0 and self.evaluated_guide is None:
-            self.evaluated_guide = EvaluatedGuide(self.guide_eval_freq)
+            self.evaluated_guide = EvaluatedGuide(self.n_auxiliary, self.guide_eval_freq)
         self._restore_saved_rng_states()
 
     def _restore_saved_rng_states(self) -> None:

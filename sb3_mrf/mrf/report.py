@@ -25,7 +25,8 @@ if TYPE_CHECKING:
 ADVERSE_SIMILARITY = -0.2
 RETURN_TOLERANCE = 0.1
 # A term is "helpful" when not adverse and Q_o prefers its action to pi_o's, or its policy guided pi_o, on at
-# least this share of states, or when its critic's action gradient agrees with Q_o's: mean cosine at least
+# least this share of states, or its policy was ahead of pi_o's at this share of the evaluated guide's evaluations
+# (so that it pulled pi_o), or when its critic's action gradient agrees with Q_o's: mean cosine at least
 # HELPFUL_SIMILARITY, or when its policy's acting segments earned more r_o beyond Q_o's value of pi_o than
 # pi_o's own did, with Welch's t at least HELPFUL_LEAD_T, the one-sided 5% level of "earned more"
 # (SegmentAdvantages). The last is the only one that outlives the teaching: once pi_o has learnt what a term's
@@ -50,6 +51,8 @@ class ShapingTermReport:
         units (as ``Q_o`` learns it: normalised under ``VecNormalize``; NaN unless scheduled, or under 2 segments)
     :param acting_lead_t: Welch's t statistic of ``acting_lead``
     :param guide_share: its share of the guided states in the last ``train`` call (0 unless ``transfer="guided"``)
+    :param evaluated_pulls: its share of the evaluated guide's evaluations that found its policy ahead of ``pi_o``
+        on ``r_o``, so that it pulled (0 unless ``guide_eval_freq``)
     :param mean_lambda: its mean confidence ``lambda_i`` in the last ``train`` call
     :param similarity: the mean cosine of ``dQ_i/da`` and ``dQ_o/da`` in the last ``train`` call
     :param verdict: ``"helpful"``, ``"unused"`` or ``"adverse"`` (thresholds above, and in docs/mrf.md)
@@ -62,6 +65,7 @@ class ShapingTermReport:
     acting_lead: float
     acting_lead_t: float
     guide_share: float
+    evaluated_pulls: float
     mean_lambda: float
     similarity: float
     verdict: str
@@ -82,6 +86,7 @@ class ShapingReport:
             "acting",
             "acting lead (t)",
             "guidance",
+            "evaluated pulls",
             "lambda",
             "similarity",
             "verdict",
@@ -92,7 +97,7 @@ class ShapingReport:
                 row.name,
                 *(f"{value:.2f}" for value in (row.return_on_r_o, row.preferred, row.acting_share)),
                 "nan" if math.isnan(row.acting_lead) else f"{row.acting_lead:+.2f} ({row.acting_lead_t:+.1f})",
-                *(f"{value:.2f}" for value in (row.guide_share, row.mean_lambda)),
+                *(f"{value:.2f}" for value in (row.guide_share, row.evaluated_pulls, row.mean_lambda)),
                 f"{row.similarity:+.2f}",
                 row.verdict,
             ]
@@ -157,6 +162,7 @@ def verdict(
     return_on_r_o: float = math.nan,
     target_return: float = math.nan,
     acting_lead_t: float = math.nan,
+    evaluated_pulls: float = 0.0,
 ) -> str:
     """
     ``"adverse"``, ``"helpful"`` or ``"unused"``, by the thresholds above.
@@ -167,7 +173,8 @@ def verdict(
     scores_as_pi_o = return_on_r_o >= target_return - RETURN_TOLERANCE * abs(target_return)  # False on NaN
     if similarity <= ADVERSE_SIMILARITY and not scores_as_pi_o:
         return "adverse"
-    taught = max(preferred, guide_share) >= HELPFUL_SHARE or acting_lead_t >= HELPFUL_LEAD_T  # False on NaN
+    guided = max(preferred, guide_share, evaluated_pulls) >= HELPFUL_SHARE
+    taught = guided or acting_lead_t >= HELPFUL_LEAD_T  # False on a NaN lead
     if taught or similarity >= HELPFUL_SIMILARITY:
         return "helpful"
     return "unused"
@@ -199,6 +206,8 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
     acting = schedule.acting_shares()[:-1] if schedule is not None else np.zeros(n_aux)
     lead, lead_t = schedule.advantages.lead_over_target() if schedule is not None else (nan, nan)
     guidance = stats.get("guide_share", np.zeros(n_aux))
+    guide = model.evaluated_guide
+    pulls = guide.pull_shares() if guide is not None else np.zeros(n_aux)
     preferred = preferred_shares(model) if model.replay_buffer.size() > 0 else nan
     similarity = stats.get("similarity", nan)
     target_return = float(returns.get("target", math.nan))
@@ -206,7 +215,7 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
     for i, name in enumerate(model.auxiliary_names):
         row_return, row_preferred = float(returns.get(name, math.nan)), float(preferred[i])
         row_guidance, row_similarity = float(guidance[i]), float(similarity[i])
-        row_lead_t = float(lead_t[i])
+        row_lead_t, row_pulls = float(lead_t[i]), float(pulls[i])
         rows.append(
             ShapingTermReport(
                 name=name,
@@ -216,9 +225,12 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
                 acting_lead=float(lead[i]),
                 acting_lead_t=row_lead_t,
                 guide_share=row_guidance,
+                evaluated_pulls=row_pulls,
                 mean_lambda=float(stats.get("lambda", nan)[i]),
                 similarity=row_similarity,
-                verdict=verdict(row_preferred, row_guidance, row_similarity, row_return, target_return, row_lead_t),
+                verdict=verdict(
+                    row_preferred, row_guidance, row_similarity, row_return, target_return, row_lead_t, row_pulls
+                ),
             )
         )
     return ShapingReport(target_return, tuple(rows))

@@ -86,11 +86,13 @@ class EvaluatedGuide:
     pulled towards it on every state, with ``guide_weight``'s ramp, until an evaluation finds ``pi_o`` as good. At
     ``r_o``'s optimum no auxiliary's return beats ``pi_o``'s, so nothing pulls.
 
+    :param n_auxiliary: ``m``
     :param eval_freq: environment steps between evaluations
     :param margin: the relative lead of an auxiliary's return over ``pi_o``'s below which nothing pulls
+    :param decay: the factor of the last pull at each evaluation that finds no lead
     """
 
-    def __init__(self, eval_freq: int, margin: float = 0.1, decay: float = 0.5):
+    def __init__(self, n_auxiliary: int, eval_freq: int, margin: float = 0.1, decay: float = 0.5):
         if not (isinstance(eval_freq, int | np.integer) and eval_freq >= 1):
             raise ValueError(f"eval_freq must be a whole number of steps >= 1, got {eval_freq!r}")
         if not 0.0 < margin < 1.0:
@@ -101,6 +103,8 @@ class EvaluatedGuide:
         self.next_evaluation = self.eval_freq
         self.guide, self.weight = 0, 0.0  # the auxiliary that pulls pi_o on every state, and its weight beta
         self.returns: np.ndarray | None = None  # every component's return at the last evaluation, pi_o last
+        self.evaluations = 0
+        self.pulls = np.zeros(n_auxiliary, dtype=np.int64)  # per auxiliary, the evaluations that found it ahead
 
     def due(self, num_timesteps: int) -> bool:
         """Whether an evaluation is due at ``num_timesteps``."""
@@ -115,12 +119,18 @@ class EvaluatedGuide:
         own, best = returns[-1], int(np.argmax(returns[:-1]))
         preference = (returns[best] - own) / max(abs(returns[best]), abs(own), 1e-6)
         weight = float(guide_weight(th.tensor(preference), coef, self.margin))
+        self.evaluations += 1
         if weight >= self.decay * self.weight:
             self.guide, self.weight = best, weight
+            self.pulls[best] += weight > 0.0
         else:  # pi_o has caught up: the pull fades, so that Q_o learns what pi_o now does before SAC's loss moves it
             self.weight *= self.decay
         self.returns = np.asarray(returns, dtype=np.float64)
         self.next_evaluation = num_timesteps + self.eval_freq
+
+    def pull_shares(self) -> np.ndarray:
+        """Each auxiliary's share of the evaluations so far that found it ahead of ``pi_o`` ``[m]`` (0 before any)."""
+        return self.pulls / max(self.evaluations, 1)
 
     def overlay(self, guidance: Guidance) -> Guidance:
         """``guidance`` with this guide and weight on every state where it outweighs the critic's guide."""
