@@ -97,8 +97,9 @@ TRANSFER_METHODS: dict[str, dict[str, Any]] = {
     },
 }
 # What answers "does transfer beat the baselines": the three SAC baselines, the paper, and the candidates for the
-# default: both mechanisms with the episode-return bound, with auxiliaries acting to the episode's end, and that
-# with SAC's objective for pi_o (lambda and Eq. 5 then only diagnostics).
+# default: both mechanisms with the episode-return bound, with auxiliaries acting to the episode's end, that with
+# SAC's objective for pi_o (lambda and Eq. 5 then only diagnostics), and that with the evaluated guide (the
+# recommended set, docs/mrf.md).
 TRANSFER_SUITE_METHODS = (
     "sac",
     "sac_rs",
@@ -107,6 +108,7 @@ TRANSFER_SUITE_METHODS = (
     "mrf_transfer_ret",
     "mrf_transfer_hold",
     "mrf_transfer_hold_sac",
+    "mrf_transfer_eval",
 )
 # +100 at the goal minus 0.1 a^2: 90 or more is a goal reached at a small energy cost (MRF's target in 20k steps).
 MOUNTAIN_CAR = EnvSetup(
