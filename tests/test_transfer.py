@@ -66,6 +66,12 @@ def far_goal_env(length: int = 20) -> gym.Env:
     return ShapingRewardWrapper(env, progress)
 
 
+# Fast learning on the far-goal chain: a large step size and a short horizon.
+FAR_GOAL_LEARNING = dict(
+    learning_rate=3e-3, gamma=0.95, seed=0, policy_kwargs=dict(net_arch=[32]), learning_starts=100, batch_size=64
+)
+
+
 def reaches_goal(model: MRF, length: int = 20) -> bool:
     env = far_goal_env(length)
     obs, _ = env.reset(seed=0)
@@ -485,12 +491,7 @@ def test_pi_o_finds_a_goal_that_only_an_auxiliary_policy_reaches(transfer, behav
         transfer=transfer,
         behaviour=behaviour,
         behaviour_kwargs=dict(segment_length=30),
-        learning_rate=3e-3,
-        gamma=0.95,
-        seed=0,
-        policy_kwargs=dict(net_arch=[32]),
-        learning_starts=100,
-        batch_size=64,
+        **FAR_GOAL_LEARNING,
     )
     model.learn(3_000)
     assert reaches_goal(model) is reaches
@@ -517,15 +518,7 @@ def test_the_evaluated_guide_passes_on_a_goal_that_q_o_has_never_seen():
     Only ``pi_o`` acts, and its own sampled actions do not reach the goal, so ``Q_o`` never sees it and the critic's
     guide prefers nothing; the ``progress`` policy learns off-policy to walk there, and an evaluation shows it.
     """
-    options = dict(
-        transfer="guided",
-        learning_rate=3e-3,
-        gamma=0.95,
-        seed=0,
-        policy_kwargs=dict(net_arch=[32]),
-        learning_starts=100,
-        batch_size=64,
-    )
+    options = dict(transfer="guided", **FAR_GOAL_LEARNING)
     critic_guide_alone = MRF("MlpPolicy", far_goal_env(), **options).learn(2_000)
     assert not reaches_goal(critic_guide_alone)
     evaluations = EvaluatedReturns()
