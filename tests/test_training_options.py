@@ -81,6 +81,8 @@ NON_DEFAULTS: dict[str, Any] = dict(
     diagnostic_interval=3,
     guide_coef=3.0,
     guide_margin=0.05,
+    guide_eval_freq=30,
+    guide_eval_episodes=1,
     behaviour="scheduled",
     behaviour_kwargs=dict(segment_length=7, auxiliary_segment_length=9),
     target_bootstrap="best",
@@ -92,8 +94,8 @@ NON_DEFAULTS: dict[str, Any] = dict(
     verbose=1,
     seed=3,
 )
-# Not attributes of a saved model: what to learn from and where (SB3 does not save the device either).
-NOT_SAVED = {"policy", "env", "device", "_init_setup_model"}
+# Not attributes of a saved model: what to learn from, evaluate on and where (SB3 does not save the device either).
+NOT_SAVED = {"policy", "env", "guide_eval_env", "device", "_init_setup_model"}
 # The attribute that holds a parameter, where SB3 names it otherwise.
 ATTRIBUTE = {"stats_window_size": "_stats_window_size"}
 
