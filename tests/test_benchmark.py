@@ -19,6 +19,7 @@ from sb3_mrf.benchmark.methods import (
     ENVS,
     SUITES,
     TRANSFER_METHODS,
+    TWO_CRITICS_METHOD,
     RunSpec,
     is_finished,
     make_run_spec,
@@ -407,6 +408,23 @@ def test_each_transfer_method_is_a_valid_mrf_configuration(method):
     model = MRF("MlpPolicy", "RandomWalk-v0", policy_kwargs=dict(net_arch=[8]), **options)
     for key, value in TRANSFER_METHODS[method].items():
         assert getattr(model, key) == value, (method, key)
+
+
+def test_hoppers_two_critic_ablation_is_the_recommended_set_with_the_entrys_net_and_two_critics():
+    spec = make_run_spec("HopperShaped-v5", TWO_CRITICS_METHOD, 0, "small", "out")
+    options = {key: value for key, value in spec.hyperparams.items() if key != "callback"}
+    entry = read_zoo_entry(spec.conf, "HopperShaped-v5")
+    assert entry["policy_kwargs"] == "dict(net_arch=[256, 256], n_critics=5)"
+    assert options["policy_kwargs"] == {"net_arch": [256, 256], "n_critics": 2}
+    assert entry["critic_diversity_coef"] > 0.0 == options["critic_diversity_coef"]
+    recommended = make_run_spec("HopperShaped-v5", "mrf_transfer_eval", 0, "small", "out").hyperparams
+    assert {key: options[key] for key in recommended if key != "callback"} == {
+        key: value for key, value in recommended.items() if key != "callback"
+    }
+    model = MRF("MlpPolicy", "HopperShaped-v5", **options)
+    assert model.critic.n_critics == 2 and model.critic_diversity_coef == 0.0
+    with pytest.raises(ValueError, match="Hopper's ensemble ablation"):
+        make_run_spec("LunarLanderContinuousSparse-v3", TWO_CRITICS_METHOD, 0, "small", "out")
 
 
 def test_hungry_thirstys_paper_methods_run_the_papers_list_and_transfer_methods_add_novelty():

@@ -96,6 +96,11 @@ TRANSFER_METHODS: dict[str, dict[str, Any]] = {
         "guide_eval_freq": 1000,
     },
 }
+# Hopper's entry trains EDAC's 5 critics per component with EDAC's diversity term (An et al. 2021), at 17-24x SAC's
+# wall time per step. This is the recommended set with SAC's 2 critics and no diversity term, the entry's net
+# otherwise: what the ensemble buys.
+TWO_CRITICS_METHOD = "mrf_transfer_eval_2q"
+TWO_CRITICS_HYPERPARAMS = {"critic_diversity_coef": 0.0, "policy_kwargs": {"net_arch": [256, 256], "n_critics": 2}}
 # What answers "does transfer beat the baselines": the three SAC baselines, the paper, and the candidates for the
 # default: both mechanisms with the episode-return bound, with auxiliaries acting to the episode's end, that with
 # SAC's objective for pi_o (lambda and Eq. 5 then only diagnostics), and that with the evaluated guide (the
@@ -165,7 +170,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=2500.0,
         discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS, "tqc"),
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS, TWO_CRITICS_METHOD, "tqc"),
         small_hyperparams={"learning_starts": 2_000},
     ),
 }
@@ -189,6 +194,7 @@ ALL_METHODS = (
     *MRF_METHODS,
     PAPER_BOUND_METHOD,
     *TRANSFER_METHODS,
+    TWO_CRITICS_METHOD,
     *HUNGRY_THIRSTY_LISTS,
     "dqn",
     "sac_gsde",
@@ -257,6 +263,8 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
       These four keep ``transfer: paper`` and ``behaviour: target``, whatever MRF's defaults are.
     - ``mrf_paper``, ``mrf_guided``, ``mrf_scheduled``, ``mrf_transfer``: ``mrf.yml``'s entry with ``kl_coef: 1``
       and the ``transfer`` and ``behaviour`` of ``TRANSFER_METHODS``.
+    - ``mrf_transfer_eval_2q`` (Hopper): ``mrf_transfer_eval`` with SAC's 2 critics per component in place of
+      the entry's EDAC ensemble of 5 and its diversity term.
     - ``mrf_5`` (Hungry-Thirsty, Sec. 4.2): ``mrf.yml``'s entry unchanged but for the paper's MRF_5
       shaping list (``EnvSetup.component_lists``). The entry as it is, MRF_7, is ``mrf_reg_adv``.
     - ``dqn``: SB3's DQN, ``hyperparams/dqn_original.yml`` (discrete envs).
@@ -309,6 +317,11 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
             spec.hyperparams["kl_coef"] = 1.0
     elif method in TRANSFER_METHODS:
         spec.hyperparams = {**TRANSFER_METHODS[method], "kl_coef": 1.0, "callback": [diagnostics]}
+    elif method == TWO_CRITICS_METHOD:
+        if env_id != "HopperShaped-v5":
+            raise ValueError(f"{method} is Hopper's ensemble ablation (HopperShaped-v5), not defined on {env_id}")
+        recommended = TRANSFER_METHODS["mrf_transfer_eval"]
+        spec.hyperparams = {**recommended, **TWO_CRITICS_HYPERPARAMS, "kl_coef": 1.0, "callback": [diagnostics]}
     elif method in setup.component_lists:
         spec.hyperparams = {"env_kwargs": setup.component_lists[method], "callback": [diagnostics]}
         spec.hyperparams.update({**TRANSFER_METHODS["mrf_paper"], **setup.paper_list_hyperparams})
