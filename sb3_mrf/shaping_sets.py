@@ -12,6 +12,7 @@ All functions are module-level, so the wrapped envs pickle for ``SubprocVecEnv``
 """
 
 import pkgutil
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -176,27 +177,34 @@ class StateVisitCounts:
     ``beta / sqrt(N(s'))``, with ``N(s')`` the visits to the reached state so far, this one included.
 
     A state is keyed by its observation's bytes: exact for one-hot and other discrete observations. With
-    ``bin_size`` the observation is discretised first, ``floor(obs / bin_size)``, for Box observations. The
-    counts live in this object, one table per env instance (so per sub-env of a vector env), and grow over
-    the whole of training: the reward is non-stationary by design, and falls as states become familiar.
+    ``bin_size`` the observation is discretised first, ``floor(obs / bin_size)``, for Box observations: one
+    width for every dimension, or one per dimension where their scales differ (Mountain Car's position spans
+    1.8, its velocity 0.14). The counts live in this object, one table per env instance (so per sub-env of a
+    vector env), and grow over the whole of training: the reward is non-stationary by design, and falls as
+    states become familiar.
 
     :param beta: the bonus of a state never seen before
-    :param bin_size: the width of a discretisation cell, or None to key the observation as it is
+    :param bin_size: the width of a discretisation cell, one for all dimensions or one per dimension, or None to
+        key the observation as it is
     """
 
-    def __init__(self, beta: float = 1.0, bin_size: float | None = None):
+    def __init__(self, beta: float = 1.0, bin_size: float | Sequence[float] | None = None):
         if not beta > 0:
             raise ValueError(f"beta must be positive, got {beta!r}")
-        if bin_size is not None and not bin_size > 0:
-            raise ValueError(f"bin_size must be positive (or None for discrete observations), got {bin_size!r}")
+        widths = None if bin_size is None else np.asarray(bin_size, dtype=np.float64)
+        if widths is not None and not (widths.ndim <= 1 and widths.size > 0 and np.all(widths > 0)):
+            raise ValueError(
+                f"bin_size must be positive, one width or one per observation dimension (or None for discrete "
+                f"observations), got {bin_size!r}"
+            )
         self.beta = beta
-        self.bin_size = bin_size
+        self.bin_size = widths
         self.counts: dict[bytes, int] = {}
 
     def key(self, obs: np.ndarray) -> bytes:
         """The hashable state of ``obs``."""
         obs = np.asarray(obs)
-        return (np.floor(obs / self.bin_size).astype(np.int64) if self.bin_size else obs).tobytes()
+        return (obs if self.bin_size is None else np.floor(obs / self.bin_size).astype(np.int64)).tobytes()
 
     def __call__(self, obs: Any, action: Any, next_obs: np.ndarray, info: dict[str, Any]) -> float:
         key = self.key(next_obs)
@@ -214,12 +222,20 @@ class CountNoveltyShaping(ShapingRewardWrapper):
 
     :param env: the environment to wrap (with hashable observations, or Box ones and ``bin_size``)
     :param beta: the bonus of a state never seen before
-    :param bin_size: the width of a discretisation cell for Box observations (None: key the observation as is)
+    :param bin_size: the width of a discretisation cell for Box observations, one for all dimensions or one per
+        dimension (None: key the observation as is)
     """
 
-    def __init__(self, env: gym.Env, beta: float = 1.0, bin_size: float | None = None):
+    def __init__(self, env: gym.Env, beta: float = 1.0, bin_size: float | Sequence[float] | None = None):
         gym.utils.RecordConstructorArgs.__init__(self, beta=beta, bin_size=bin_size)
-        super().__init__(env, {"novelty": StateVisitCounts(beta, bin_size)})
+        counts = StateVisitCounts(beta, bin_size)
+        shape = env.observation_space.shape
+        if counts.bin_size is not None and counts.bin_size.size not in (1, shape[-1] if shape else 1):
+            raise ValueError(
+                f"bin_size has {counts.bin_size.size} widths, but the observations have shape {shape}: give one "
+                "width, or one per observation dimension (the last axis)"
+            )
+        super().__init__(env, {"novelty": counts})
 
 
 # Shipped discrete envs, for the potential baseline

@@ -353,8 +353,24 @@ def test_count_novelty_discretises_box_observations_with_a_bin_size():
     np.testing.assert_allclose(rewards, [1.0, 1.0 / np.sqrt(2), 1.0, 1.0])
 
 
+def test_count_novelty_takes_one_bin_width_per_dimension_where_the_scales_differ():
+    from sb3_mrf.shaping_sets import CountNoveltyShaping, StateVisitCounts
+
+    counts = StateVisitCounts(beta=1.0, bin_size=[0.1, 0.01])  # Mountain Car: position, velocity
+    states = ([0.05, 0.005], [0.09, 0.009], [0.09, 0.011], [0.11, 0.009])  # 2nd: the 1st's cell; 3rd, 4th: new
+    rewards = [counts(None, None, np.array(state, dtype=np.float32), {}) for state in states]
+    np.testing.assert_allclose(rewards, [1.0, 1.0 / np.sqrt(2), 1.0, 1.0])
+    with pytest.raises(ValueError, match=r"bin_size has 3 widths, but the observations have shape \(2,\)"):
+        CountNoveltyShaping(gym.make("MountainCarContinuous-v0"), bin_size=[0.1, 0.01, 1.0])
+
+
 @pytest.mark.parametrize(
-    "kwargs, message", [(dict(beta=0.0), "beta must be positive"), (dict(bin_size=-1.0), "bin_size must be positive")]
+    "kwargs, message",
+    [
+        (dict(beta=0.0), "beta must be positive"),
+        (dict(bin_size=-1.0), "bin_size must be positive"),
+        (dict(bin_size=[0.1, 0.0]), "bin_size must be positive, one width or one per observation dimension"),
+    ],
 )
 def test_count_novelty_rejects_bad_settings(kwargs, message):
     from sb3_mrf.shaping_sets import StateVisitCounts
