@@ -61,8 +61,11 @@ HungryThirsty-v0:
 # this task (sigma 0.5), and kl_coef is 100 as for MountainCarContinuous-v0 below. Probes (fusion 'q'), 20k steps,
 # seeds 0-3: pi_o ended at -65, 76, -79 and 94; without the noise, seed 0 stayed below 0 at every evaluation.
 # Advantage fusion: the raw-Q fusion's lambda sat on the always-positive away where the car climbs. Benchmark,
-# 20k steps: pi_o solved 7/10 seeds with it, 2/10 with fusion 'q' (docs/results.md).
+# 20k steps: pi_o solved 7/10 seeds with it, 2/10 with fusion 'q' (docs/results.md), on the paper's two terms.
+# A third term, count-based novelty on a (position, velocity) grid of 18 x 14 cells: neither paper term rewards
+# the swing, and the goal waits on the exploration noise. The paper's methods in the benchmark leave it out.
 MountainCarContinuousShaped-v0:
+  env_wrapper: [{sb3_mrf.shaping_sets.CountNoveltyShaping: {beta: 1.0, bin_size: [0.1, 0.01]}}]
   n_timesteps: !!float 5e4
   policy: 'MlpPolicy'
   callback: sb3_mrf.LambdaLoggerCallback

@@ -17,6 +17,7 @@ from sb3_mrf import MRF
 from sb3_mrf.benchmark.aggregation import collect, group_runs, read_archive, summarise, write_raw
 from sb3_mrf.benchmark.methods import (
     ENVS,
+    MRF_METHODS,
     SUITES,
     TRANSFER_METHODS,
     TWO_CRITICS_METHOD,
@@ -427,13 +428,15 @@ def test_hoppers_two_critic_ablation_is_the_recommended_set_with_the_entrys_net_
         make_run_spec("LunarLanderContinuousSparse-v3", TWO_CRITICS_METHOD, 0, "small", "out")
 
 
-def test_hungry_thirstys_paper_methods_run_the_papers_list_and_transfer_methods_add_novelty():
-    entry = read_zoo_entry(
-        make_run_spec("HungryThirsty-v0", "mrf_transfer", 0, "small", "out").conf, "HungryThirsty-v0"
-    )
-    assert "CountNoveltyShaping" in str(entry["env_wrapper"])  # the shipped entry explores
-    assert "env_wrapper" not in make_run_spec("HungryThirsty-v0", "mrf_transfer", 0, "small", "out").hyperparams
-    for method in ("mrf", "mrf_reg_adv", "mrf_5"):
-        spec = make_run_spec("HungryThirsty-v0", method, 0, "small", "out")
+@pytest.mark.parametrize(
+    "env_id, paper_methods",
+    [("HungryThirsty-v0", ("mrf", "mrf_reg_adv", "mrf_5")), ("MountainCarContinuousShaped-v0", MRF_METHODS)],
+)
+def test_the_papers_methods_run_the_papers_list_and_transfer_methods_add_novelty(env_id, paper_methods):
+    spec = make_run_spec(env_id, "mrf_transfer_eval", 0, "small", "out")
+    assert "CountNoveltyShaping" in str(read_zoo_entry(spec.conf, env_id)["env_wrapper"])  # the shipped entry explores
+    assert "env_wrapper" not in spec.hyperparams
+    for method in paper_methods:
+        spec = make_run_spec(env_id, method, 0, "small", "out")
         assert spec.hyperparams["env_wrapper"] is None, method
         assert (spec.hyperparams["transfer"], spec.hyperparams["behaviour"]) == ("paper", "target"), method

@@ -6,7 +6,7 @@ A key is (env, method, seed). Imported by the runner, the aggregation and the pl
 import os
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from sb3_mrf.zoo import config_path
@@ -29,7 +29,8 @@ class EnvSetup:
         ``learning_starts`` where the yml's would take most of the small budget)
     :param paper_list_hyperparams: zoo overrides that give the paper's methods (``MRF_METHODS``,
         ``PAPER_BOUND_METHOD``, ``component_lists``) the paper's own shaping list, where ``mrf.yml``'s entry adds a
-        term beyond it (Hungry-Thirsty's novelty term); the transfer methods keep the entry's list
+        term beyond it (the novelty terms of Hungry-Thirsty and the paper's Mountain Car); the transfer methods keep
+        the entry's list
     :param component_lists: methods that run ``mrf.yml``'s own entry with another shaping list, each
         with the ``env_kwargs`` that select it (Hungry-Thirsty: the paper's MRF_5)
     """
@@ -150,7 +151,8 @@ ENVS: dict[str, EnvSetup] = {
     # The paper's task and shaping (approach and the adverse away) and the zoo's standard id with the speed and
     # approach shaping of sb3_mrf.shaping_sets (the speed term's own policy reaches the goal without exploration
     # noise; the paper's approach and away do not): one setup.
-    "MountainCarContinuousShaped-v0": MOUNTAIN_CAR,
+    # mrf.yml's entry of the paper's task adds a novelty term, as Hungry-Thirsty's does
+    "MountainCarContinuousShaped-v0": replace(MOUNTAIN_CAR, paper_list_hyperparams={"env_wrapper": None}),
     "MountainCarContinuous-v0": MOUNTAIN_CAR,
     # Sparse r_o: the terminal +-100 and the fuel costs. 50 or more: landed (provisional threshold).
     "LunarLanderContinuousSparse-v3": EnvSetup(
