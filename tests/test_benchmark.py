@@ -18,12 +18,14 @@ from sb3_mrf.benchmark.aggregation import collect, group_runs, read_archive, sum
 from sb3_mrf.benchmark.methods import (
     ENVS,
     MRF_METHODS,
+    NOVELTY_METHOD,
     SUITES,
     TRANSFER_METHODS,
     TWO_CRITICS_METHOD,
     RunSpec,
     is_finished,
     make_run_spec,
+    novelty_bonus_wrappers,
     read_zoo_config,
     read_zoo_entry,
 )
@@ -409,6 +411,26 @@ def test_each_transfer_method_is_a_valid_mrf_configuration(method):
     model = MRF("MlpPolicy", "RandomWalk-v0", policy_kwargs=dict(net_arch=[8]), **options)
     for key, value in TRANSFER_METHODS[method].items():
         assert getattr(model, key) == value, (method, key)
+
+
+@pytest.mark.parametrize("env_id", ["MountainCarContinuousShaped-v0", "HungryThirsty-v0"])
+def test_sac_novelty_learns_r_o_plus_the_entrys_novelty_alone(env_id):
+    from rl_zoo3.utils import get_wrapper_class
+
+    wrappers = novelty_bonus_wrappers(env_id)
+    env = get_wrapper_class({"env_wrapper": wrappers})(gym.make(env_id))  # as the zoo builds it
+    assert env.get_wrapper_attr("shaping_names") == ("novelty",)  # the env's own terms are dropped
+    env.reset(seed=0)
+    for _ in range(5):
+        _, reward, _, _, info = env.step(env.action_space.sample())
+        assert reward == pytest.approx(info["original_reward"] + info[SHAPING_INFO_KEY][0])
+    spec = make_run_spec(env_id, NOVELTY_METHOD, 0, "small", "out")
+    if spec.algo == "sac":  # SB3's SAC on Box actions, with sac's own config
+        assert (os.path.basename(spec.conf), spec.hyperparams["env_wrapper"]) == ("sac_original.yml", wrappers)
+    else:  # Discrete: MRF with n = 0, its shaping set emptied after the sum
+        assert spec.hyperparams["env_wrapper"] == [*wrappers, "sb3_mrf.wrappers.EmptyShapingWrapper"]
+    with pytest.raises(ValueError, match=r"sac_novelty adds the novelty term of mrf\.yml's entry, and Pendulum-v1"):
+        novelty_bonus_wrappers("Pendulum-v1")
 
 
 def test_hoppers_two_critic_ablation_is_the_recommended_set_with_the_entrys_net_and_two_critics():

@@ -97,6 +97,9 @@ TRANSFER_METHODS: dict[str, dict[str, Any]] = {
         "guide_eval_freq": 1000,
     },
 }
+# SAC on r_o plus the novelty term of the env's mrf.yml entry, summed in: the exploration bonus without MRF, on the
+# envs whose entry adds one
+NOVELTY_METHOD = "sac_novelty"
 # Hopper's entry trains EDAC's 5 critics per component with EDAC's diversity term (An et al. 2021), at 17-24x SAC's
 # wall time per step. This is the recommended set with SAC's 2 critics and no diversity term, the entry's net
 # otherwise: what the ensemble buys.
@@ -144,7 +147,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=None,
         discrete=True,
-        methods=("sac", "sac_rs", *MRF_METHODS, *HUNGRY_THIRSTY_LISTS, *TRANSFER_METHODS, "dqn"),
+        methods=("sac", "sac_rs", NOVELTY_METHOD, *MRF_METHODS, *HUNGRY_THIRSTY_LISTS, *TRANSFER_METHODS, "dqn"),
         component_lists=HUNGRY_THIRSTY_LISTS,
         paper_list_hyperparams={"env_wrapper": None},
     ),
@@ -152,7 +155,11 @@ ENVS: dict[str, EnvSetup] = {
     # approach shaping of sb3_mrf.shaping_sets (the speed term's own policy reaches the goal without exploration
     # noise; the paper's approach and away do not): one setup.
     # mrf.yml's entry of the paper's task adds a novelty term, as Hungry-Thirsty's does
-    "MountainCarContinuousShaped-v0": replace(MOUNTAIN_CAR, paper_list_hyperparams={"env_wrapper": None}),
+    "MountainCarContinuousShaped-v0": replace(
+        MOUNTAIN_CAR,
+        methods=(*MOUNTAIN_CAR.methods, NOVELTY_METHOD),
+        paper_list_hyperparams={"env_wrapper": None},
+    ),
     "MountainCarContinuous-v0": MOUNTAIN_CAR,
     # Sparse r_o: the terminal +-100 and the fuel costs. 50 or more: landed (provisional threshold).
     "LunarLanderContinuousSparse-v3": EnvSetup(
@@ -193,6 +200,7 @@ ALL_METHODS = (
     "sac",
     "sac_rs",
     "sac_pbrs",
+    NOVELTY_METHOD,
     *MRF_METHODS,
     PAPER_BOUND_METHOD,
     *TRANSFER_METHODS,
@@ -258,6 +266,8 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
       on Box actions. On Discrete actions (no SB3 SAC), MRF with n = 0 (discrete SAC, the paper's MRF_0)
       from ``mrf.yml``'s entry, its shaping set emptied by ``EmptyShapingWrapper`` after, for ``sac_rs``,
       summing it into the reward, or, for ``sac_pbrs``, adding the env's potential-based term.
+    - ``sac_novelty``: as ``sac`` with the novelty term of ``mrf.yml``'s entry summed into the reward
+      (``novelty_bonus_wrappers``; Hungry-Thirsty and the paper's Mountain Car).
     - ``mrf``: ``mrf.yml`` with ``reg_coef 0`` (the paper's basic MRF), raw-Q fusion.
     - ``mrf_reg``: ``mrf.yml``'s ``reg_coef`` (MRF's default 1.0 where the entry sets none), raw-Q fusion.
     - ``mrf_reg_adv``: as ``mrf_reg`` with ``fusion: advantage`` (docs/mrf.md, "A known weakness").
@@ -294,13 +304,22 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
             "n_eval_episodes": setup.eval_episodes,
         }
     }
-    sac_confs = {"sac": "sac_original.yml", "sac_rs": "sac_shaping.yml", "sac_pbrs": "sac_potential.yml"}
+    sac_confs = {
+        "sac": "sac_original.yml",
+        "sac_rs": "sac_shaping.yml",
+        "sac_pbrs": "sac_potential.yml",
+        NOVELTY_METHOD: "sac_original.yml",
+    }
     if method in sac_confs and not setup.discrete:
         spec.algo, spec.conf = "sac", config_path(sac_confs[method])
+        if method == NOVELTY_METHOD:
+            spec.hyperparams = {"env_wrapper": novelty_bonus_wrappers(env_id)}
     elif method in sac_confs:
         wrappers: list[Any] = []
         if method == "sac_rs":
             wrappers.append("sb3_mrf.wrappers.SummedShapingWrapper")
+        elif method == NOVELTY_METHOD:
+            wrappers += novelty_bonus_wrappers(env_id)
         elif method == "sac_pbrs":
             if setup.potential is None:
                 raise ValueError(f"sac_pbrs is not defined on {env_id}: it has no state potential")
@@ -363,6 +382,19 @@ def read_zoo_config(path: str) -> dict[str, Any]:
 
     with open(path) as f:
         return yaml.load(f, Loader=yaml.UnsafeLoader) or {}
+
+
+def novelty_bonus_wrappers(env_id: str) -> list[Any]:
+    """
+    The ``env_wrapper`` list of ``sac_novelty``: the env's shaping dropped, then the novelty term of its ``mrf.yml``
+    entry added and summed into the reward. The zoo's ``Monitor`` sits below, so evaluations still score ``r_o``.
+    """
+    wrappers = read_zoo_entry(config_path("mrf.yml"), env_id).get("env_wrapper") or []
+    wrappers = [wrappers] if isinstance(wrappers, str | dict) else wrappers  # the zoo takes one or a list
+    novelty = [wrapper for wrapper in wrappers if "CountNoveltyShaping" in str(wrapper)]
+    if not novelty:
+        raise ValueError(f"{NOVELTY_METHOD} adds the novelty term of mrf.yml's entry, and {env_id}'s adds none")
+    return ["sb3_mrf.wrappers.EmptyShapingWrapper", *novelty, "sb3_mrf.wrappers.SummedShapingWrapper"]
 
 
 def read_zoo_entry(path: str, env_id: str) -> dict[str, Any]:
