@@ -159,10 +159,12 @@ def test_the_evaluated_guide_needs_an_env_it_can_evaluate_on():
     model = MRF("MlpPolicy", far_goal_env(), transfer="guided", guide_eval_freq=50, seed=0, **TINY)
     with pytest.raises(ValueError, match="the training env is not registered with gymnasium: pass guide_eval_env"):
         model.learn(100)
+    assert model.num_timesteps == 0  # refused before the first step, not at the first evaluation
     other = gym.make("RandomWalk-v0")
     model = MRF("MlpPolicy", far_goal_env(), transfer="guided", guide_eval_freq=50, guide_eval_env=other, **TINY)
     with pytest.raises(ValueError, match=r"guide_eval_env observes Box.* wrapped as the training env is"):
         model.learn(100)
+    assert model.num_timesteps == 0
 
 
 def test_the_evaluated_guide_is_logged_and_survives_save_and_load(tmp_path):

@@ -599,6 +599,8 @@ class MRF(OffPolicyAlgorithm):
         ):
             # The env was reset (or replaced): every sub-env starts a new segment.
             self.behaviour_schedule.start_segments(self.n_envs)
+        if self.evaluated_guide is not None:
+            self._prepare_guide_eval_env()
         return result
 
     def _sample_action(
@@ -1044,9 +1046,8 @@ class MRF(OffPolicyAlgorithm):
         diagnostics.update(guidance_diagnostics(guidance, self.n_auxiliary))
         return guided_distillation_loss(self._kl_to_auxiliaries(outputs), guidance)
 
-    def _evaluate_guide(self) -> None:
-        """Evaluate every policy on ``r_o`` for the evaluated guide (``EvaluatedGuide``), and log the returns."""
-        assert self.evaluated_guide is not None
+    def _prepare_guide_eval_env(self) -> None:
+        """The evaluated guide's env, checked before training starts, so that a bad one fails at once."""
         if self.guide_eval_env is None:
             self.guide_eval_env = registered_eval_env(self.env, self.seed)
             if self.guide_eval_env is None:
@@ -1060,6 +1061,10 @@ class MRF(OffPolicyAlgorithm):
                 f"guide_eval_env observes {self.guide_eval_env.observation_space}, the model "
                 f"{self.observation_space}: pass guide_eval_env=... wrapped as the training env is."
             )
+
+    def _evaluate_guide(self) -> None:
+        """Evaluate every policy on ``r_o`` for the evaluated guide (``EvaluatedGuide``), and log the returns."""
+        assert self.evaluated_guide is not None and self.guide_eval_env is not None
         returns = evaluate_components(self, self.guide_eval_env, self.guide_eval_episodes)
         in_component_order = np.array([returns[name] for name in self.component_names])  # pi_o last
         self.evaluated_guide.update(in_component_order, self.guide_coef, self.num_timesteps)
