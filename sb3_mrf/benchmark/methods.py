@@ -339,7 +339,7 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
     elif method in TRANSFER_METHODS:
         spec.hyperparams = {**TRANSFER_METHODS[method], "kl_coef": 1.0, "callback": [diagnostics]}
     elif method == TWO_CRITICS_METHOD:
-        if env_id != "HopperShaped-v5":
+        if method not in setup.methods:
             raise ValueError(f"{method} is Hopper's ensemble ablation (HopperShaped-v5), not defined on {env_id}")
         recommended = TRANSFER_METHODS["mrf_transfer_eval"]
         spec.hyperparams = {**recommended, **TWO_CRITICS_HYPERPARAMS, "kl_coef": 1.0, "callback": [diagnostics]}
