@@ -1,8 +1,10 @@
 """Gradient-step throughput of MRF against SB3's SAC, on the same replay data, in one process.
 
-For SAC and for MRF with n = 0, 1, 3, 7 shaping rewards it prints the time per gradient step and its ratio
-to SAC's, the FLOPs per step (torch's FlopCounterMode) and the achieved FLOP rate as a fraction of this
-machine's matmul throughput, which is measured in the same run with one large sgemm.
+For SAC and for MRF with n = 0, 1, 3, 7 shaping rewards in the paper's form (``transfer="paper"``), and with
+``--transfer`` for the guided options (``"MRF n=3 guided, sac objective"`` is MRF's default's gradient step; its
+schedule and evaluations cost no gradient step), it prints the time per gradient step and its ratio to SAC's,
+the FLOPs per step (torch's FlopCounterMode) and the achieved FLOP rate as a fraction of this machine's matmul
+throughput, which is measured in the same run with one large sgemm.
 
     # Hopper-v5 sizes, [256, 256] networks, batch 256:
     OMP_NUM_THREADS=1 python benchmarks/throughput.py --advantage --shared-trunk
@@ -121,24 +123,26 @@ def build_models(args: argparse.Namespace) -> dict[str, BaseAlgorithm]:
         policy_kwargs = dict(net_arch=[256, 256], **policy_kwargs)
         return dict(batch_size=args.batch_size, policy_kwargs=policy_kwargs, device=args.device, seed=0)
 
+    def mrf(n_shaping: int, policy_kwargs: dict | None = None, **options) -> MRF:
+        """The paper's form unless ``options`` say otherwise; the guide's evaluations cost no gradient step."""
+        options = {"transfer": "paper", **options}
+        if options["transfer"] == "guided":
+            options.setdefault("target_objective", "bound")
+            options["guide_eval_freq"] = 0
+        return MRF("MlpPolicy", RandomTransitionsEnv(n_shaping), **options, **common(**(policy_kwargs or {})))
+
     models: dict[str, BaseAlgorithm] = {"SAC": SAC("MlpPolicy", RandomTransitionsEnv(0), **common())}
     for n_shaping in args.n_shaping:
-        models[f"MRF n={n_shaping}"] = MRF("MlpPolicy", RandomTransitionsEnv(n_shaping), **common())
+        models[f"MRF n={n_shaping}"] = mrf(n_shaping)
     if args.advantage:
-        models["MRF n=3 advantage"] = MRF("MlpPolicy", RandomTransitionsEnv(3), fusion="advantage", **common())
+        models["MRF n=3 advantage"] = mrf(3, fusion="advantage")
     if args.transfer:
-        models["MRF n=3 guided"] = MRF("MlpPolicy", RandomTransitionsEnv(3), transfer="guided", **common())
-        models["MRF n=3 guided, sac objective"] = MRF(
-            "MlpPolicy", RandomTransitionsEnv(3), transfer="guided", target_objective="sac", **common()
-        )
-        models["MRF n=3 guided+best"] = MRF(
-            "MlpPolicy", RandomTransitionsEnv(3), transfer="guided", target_bootstrap="best", **common()
-        )
+        models["MRF n=3 guided"] = mrf(3, transfer="guided")
+        models["MRF n=3 guided, sac objective"] = mrf(3, transfer="guided", target_objective="sac")
+        models["MRF n=3 guided+best"] = mrf(3, transfer="guided", target_bootstrap="best")
     if args.shared_trunk:
-        shared_critics = common(share_critic_trunk=True)
-        models["MRF n=3 shared Q"] = MRF("MlpPolicy", RandomTransitionsEnv(3), **shared_critics)
-        shared_all = common(share_critic_trunk=True, share_actor_trunk=True)
-        models["MRF n=3 shared Q+pi"] = MRF("MlpPolicy", RandomTransitionsEnv(3), **shared_all)
+        models["MRF n=3 shared Q"] = mrf(3, dict(share_critic_trunk=True))
+        models["MRF n=3 shared Q+pi"] = mrf(3, dict(share_critic_trunk=True, share_actor_trunk=True))
     for model in models.values():
         model.set_logger(_silent_logger())
         fill_replay_buffer(model, args.transitions, seed=0)

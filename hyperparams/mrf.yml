@@ -2,8 +2,11 @@
 #
 # Starting points from the zoo's own SAC configs (hyperparams/sac.yml of rl_zoo3 2.9), adapted to MRF:
 # each auxiliary component is one SAC learner, so gradient steps cost about (n_shaping + 1) times SAC's.
+# Every entry runs MRF's default, the recommended set (transfer: 'guided'; docs/mrf.md, "Transfer"). Add
+# --hyperparams transfer:"'paper'" for the paper's form, where kl_coef (Eq. 8's KL weight) is also an option.
 # Knobs MRF adds to SAC: reg_coef (Eq. 5 regulariser weight, 0 = "basic MRF"), fusion ("q" or
-# "advantage"), original_reward_auxiliary (an extra f = 0 component), critic_diversity_coef (EDAC term).
+# "advantage"), original_reward_auxiliary (an extra f = 0 component), critic_diversity_coef (EDAC term); under the
+# default, reg_coef and fusion feed the lambda diagnostics and the shaping report, not pi_o.
 # MRF needs shaping rewards in info: the shipped envs emit them, the zoo's standard tasks get them from
 # an env_wrapper of sb3_mrf.shaping_sets.
 # Every entry logs lambda, similarity and temperatures per component (sb3_mrf.LambdaLoggerCallback).
@@ -58,12 +61,12 @@ HungryThirsty-v0:
 # Sec. 4.3 Mountain Car, sparse +100 at the goal, 2 distance shaping terms (approach, away).
 # From the zoo's SAC MountainCarContinuous-v0 (gamma 0.9999, batched updates, fixed ent_coef 0.1), less gSDE.
 # Neither term's own policy swings up by itself, so it explores with the OU noise of the zoo's TD3/DDPG entries for
-# this task (sigma 0.5), and kl_coef is 100 as for MountainCarContinuous-v0 below. Probes (fusion 'q'), 20k steps,
-# seeds 0-3: pi_o ended at -65, 76, -79 and 94; without the noise, seed 0 stayed below 0 at every evaluation.
-# Advantage fusion: the raw-Q fusion's lambda sat on the always-positive away where the car climbs. Benchmark,
-# 20k steps: pi_o solved 7/10 seeds with it, 2/10 with fusion 'q' (docs/results.md), on the paper's two terms.
-# A third term, count-based novelty on a (position, velocity) grid of 18 x 14 cells: neither paper term rewards
-# the swing, and the goal waits on the exploration noise. The paper's methods in the benchmark leave it out.
+# this task (sigma 0.5). A third term, count-based novelty on a (position, velocity) grid of 18 x 14 cells: neither
+# paper term rewards the swing, and the goal waited on the exploration noise. With MRF's default (the recommended
+# set), 10 seeds at 20k steps: pi_o solved 10/10 with the novelty term, 8/10 without (docs/results.md).
+# Advantage fusion: the raw-Q fusion's lambda sat on the always-positive away where the car climbs (in the paper's
+# form, benchmark, 20k steps: pi_o solved 7/10 seeds with it, 2/10 with fusion 'q', on the paper's two terms, with
+# kl_coef 100; the paper's methods in the benchmark leave the novelty term out).
 MountainCarContinuousShaped-v0:
   env_wrapper: [{sb3_mrf.shaping_sets.CountNoveltyShaping: {beta: 1.0, bin_size: [0.1, 0.01]}}]
   n_timesteps: !!float 5e4
@@ -81,7 +84,6 @@ MountainCarContinuousShaped-v0:
   noise_type: 'ornstein-uhlenbeck'
   noise_std: 0.5
   reg_coef: 1.0
-  kl_coef: 100.0
   fusion: 'advantage'
   policy_kwargs: "dict(net_arch=[64, 64])"
 
@@ -127,8 +129,9 @@ Pendulum-v1:
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Shaping: speed (the swing's energy: its own policy reaches the goal) and approach (the distance trap).
-# As MountainCarContinuousShaped-v0 above, 2e4 steps, and kl_coef 100: under the paper's Eq. 8 (kl_coef 1)
-# pi_o did not follow the speed policy, which scored 93-98 while pi_o stayed at 0 (docs/mrf.md).
+# As MountainCarContinuousShaped-v0 above, 2e4 steps. With MRF's default, 10 seeds: 90 or more on 10/10. In the
+# paper's form (transfer: 'paper') pi_o did not follow the speed policy, which scored 93-98 while pi_o stayed at 0,
+# unless kl_coef was 100 (docs/mrf.md).
 MountainCarContinuous-v0:
   env_wrapper: sb3_mrf.shaping_sets.MountainCarContinuousShaping
   n_timesteps: !!float 2e4
@@ -144,7 +147,6 @@ MountainCarContinuous-v0:
   tau: 0.01
   learning_starts: 0
   reg_coef: 1.0
-  kl_coef: 100.0
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Shaping: position, velocity, angle, legs (gymnasium's potential terms as values; r_o keeps its shaping).

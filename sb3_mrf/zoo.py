@@ -139,7 +139,9 @@ def register() -> None:
 
 def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
     """
-    Optuna sampler for MRF: SAC's knobs plus MRF's own.
+    Optuna sampler for MRF: SAC's knobs plus those of MRF's default, the recommended set (``transfer="guided"``).
+    The paper form's ``reg_coef``, ``reg_norm``, ``kl_coef`` and ``fusion`` are not searched: under the default they
+    feed the lambda diagnostics and the shaping report, not ``pi_o``.
 
     Search space, by the names Optuna stores (``convert_mrf_params`` maps them to MRF's arguments):
 
@@ -147,11 +149,9 @@ def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: 
       ``train_freq`` (with ``gradient_steps = train_freq``), ``tau``, ``net_arch``;
     - ``n_critics``: Q-networks per component, 2 to 4 (2 is SAC's clipped double Q);
     - ``ent_coef_init``: the initial temperature, learned from there (``ent_coef="auto_<init>"``);
-    - ``reg_coef``: weight of Eq. 5's similarity regulariser, which mutes shaping rewards whose action
-      gradients disagree with ``Q_o``'s;
-    - ``reg_norm``: its penalty, the paper's ``w^2`` or ``|w|``;
-    - ``kl_coef``: weight of Eq. 8's KL term, from the paper's 1 to 100 (how strongly ``pi_o`` distils);
-    - ``fusion``: fuse the components' Q-values or their advantages;
+    - ``guide_coef``: the largest weight of the guided pull, 1 to 100 (how strongly ``pi_o`` follows an auxiliary
+      policy rated better than itself);
+    - ``guide_margin``: the relative preference of ``Q_o`` below which a state is not guided, 0.001 to 0.1;
     - ``original_reward_auxiliary``: also train a component on ``r_o`` alone;
     - ``critic_diversity_coef``: weight of EDAC's term that keeps a component's critics apart, only
       sampled for Box actions with ``n_critics > 2`` (else MRF's default, 0): it compares the critics'
@@ -164,9 +164,6 @@ def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: 
     :param additional_args: Unused (HER is not supported by MRF)
     :return: The sampled hyperparameters, converted to MRF's keyword arguments
     """
-    from sb3_mrf.mrf.fusion import REG_NORMS
-    from sb3_mrf.mrf.mrf import FUSIONS
-
     params = {
         "one_minus_gamma": trial.suggest_float("one_minus_gamma", 0.0001, 0.03, log=True),
         "learning_rate": trial.suggest_float("learning_rate", 1e-4, 3e-3, log=True),
@@ -177,10 +174,8 @@ def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: 
         "net_arch": trial.suggest_categorical("net_arch", ["small", "medium", "big"]),
         "n_critics": trial.suggest_int("n_critics", 2, 4),
         "ent_coef_init": trial.suggest_float("ent_coef_init", 0.01, 1.0, log=True),
-        "reg_coef": trial.suggest_float("reg_coef", 1e-3, 10.0, log=True),
-        "reg_norm": trial.suggest_categorical("reg_norm", list(REG_NORMS)),
-        "kl_coef": trial.suggest_float("kl_coef", 1.0, 100.0, log=True),
-        "fusion": trial.suggest_categorical("fusion", list(FUSIONS)),
+        "guide_coef": trial.suggest_float("guide_coef", 1.0, 100.0, log=True),
+        "guide_margin": trial.suggest_float("guide_margin", 1e-3, 0.1, log=True),
         "original_reward_auxiliary": trial.suggest_categorical("original_reward_auxiliary", [True, False]),
     }
     # EDAC's diversity term only means something with more than SAC's two critics, and needs Box actions

@@ -19,6 +19,7 @@ from sb3_mrf.benchmark.methods import (
     ENVS,
     MRF_METHODS,
     NOVELTY_METHOD,
+    PAPER_FORM,
     SUITES,
     TRANSFER_METHODS,
     TWO_CRITICS_METHOD,
@@ -39,6 +40,7 @@ from sb3_mrf.benchmark.records import (
 )
 from sb3_mrf.benchmark.runner import git_head, main, relocated, run_all, run_one, write_versions
 from sb3_mrf.callbacks import BenchmarkDiagnosticsCallback, DenseReturnCallback
+from sb3_mrf.mrf.transfer import TRANSFER_DEFAULTS
 from sb3_mrf.wrappers import SHAPING_INFO_KEY, EmptyShapingWrapper, SummedShapingWrapper
 from sb3_mrf.zoo import config_path
 
@@ -113,8 +115,14 @@ def test_methods_map_to_the_shipped_configs():
     assert make_run_spec("RandomWalk-v0", "mrf_reg", 0, "small", "out").hyperparams["reg_coef"] == 10.0
     assert make_run_spec("RandomWalk-v0", "mrf_reg_adv", 0, "small", "out").hyperparams["fusion"] == "advantage"
     paper_bound = make_run_spec("MountainCarContinuous-v0", "mrf_reg_kl1", 0, "small", "out").hyperparams
-    assert paper_bound["kl_coef"] == 1.0  # mrf.yml's entry sets 100
-    assert "kl_coef" not in make_run_spec("MountainCarContinuous-v0", "mrf_reg", 0, "small", "out").hyperparams
+    assert paper_bound["kl_coef"] == 1.0  # the paper form's tuned value there is 100
+    paper_form = make_run_spec("MountainCarContinuous-v0", "mrf_reg", 0, "small", "out").hyperparams
+    assert paper_form["kl_coef"] == 100.0
+    assert {key: paper_form[key] for key in PAPER_FORM} == PAPER_FORM  # whatever MRF's defaults are
+    # The default, with every transfer option spelled out: the command shows what ran
+    default = make_run_spec("RandomWalk-v0", "mrf_transfer_eval", 0, "small", "out").hyperparams
+    for name, value in TRANSFER_DEFAULTS["guided"].items():
+        assert default[name] == value, name
     with pytest.raises(ValueError, match="no state potential"):
         make_run_spec("HungryThirsty-v0", "sac_pbrs", 0, "small", "out")
     with pytest.raises(ValueError, match="Discrete"):

@@ -32,8 +32,9 @@ PENDULUM_SHAPING = {
 
 
 def make_model(env: Any, **kwargs: Any) -> MRF:
+    """The paper's form, whose equations these tests check by hand (``transfer`` in ``kwargs`` overrides it)."""
     policy_kwargs = {**TINY["policy_kwargs"], **kwargs.pop("policy_kwargs", {})}
-    model = MRF("MlpPolicy", env, **{**TINY, **kwargs, "policy_kwargs": policy_kwargs})
+    model = MRF("MlpPolicy", env, **{**TINY, "transfer": "paper", **kwargs, "policy_kwargs": policy_kwargs})
     model.set_logger(configure(folder=None, format_strings=[]))
     return model
 

@@ -83,8 +83,9 @@ def zero_output_layers(model: MRF) -> None:
 
 @pytest.mark.parametrize("make_env", [lambda: pendulum({**UPRIGHT, **SLOW}), lambda: gym.make("RandomWalk-v0")])
 def test_all_zero_critics_at_the_start_are_dropped_from_the_distillation_and_counted(make_env):
-    # A learning rate small enough that one Adam step keeps every |Q| below the guard, 1e-3.
-    model = make_model(make_env(), learning_rate=1e-5)
+    # A learning rate small enough that one Adam step keeps every |Q| below the guard, 1e-3. The paper's form: its
+    # Eq. 8 is pi_o's loss at every step (under the default it is a diagnostic, every diagnostic_interval steps).
+    model = make_model(make_env(), transfer="paper", learning_rate=1e-5)
     zero_output_layers(model)
     model.learn(TINY["learning_starts"] + 1)  # one gradient step, on critics that are 0 everywhere
     logged = model.logger.name_to_value

@@ -122,7 +122,7 @@ class NaNShapingEnv(ToyShapingEnv):
 def test_a_kl_coef_above_one_makes_pi_o_distil_the_auxiliary_policies_that_lambda_trusts():
     def lambda_weighted_kl_to_aux(kl_coef: float) -> float:
         env = make_pendulum(2)
-        model = make_model(env, kl_coef=kl_coef)
+        model = make_model(env, transfer="paper", kl_coef=kl_coef)
         model.learn(600)
         obs = observation_batch(env, 256)
         with th.no_grad():
@@ -135,16 +135,23 @@ def test_a_kl_coef_above_one_makes_pi_o_distil_the_auxiliary_policies_that_lambd
     assert lambda_weighted_kl_to_aux(30.0) < 0.5 * lambda_weighted_kl_to_aux(1.0)
 
 
+@pytest.mark.parametrize("transfer", ["guided", "paper"])
 @pytest.mark.parametrize("original_reward_auxiliary", [False, True])
 @pytest.mark.parametrize("fusion", ["q", "advantage"])
 @pytest.mark.parametrize("n_shaping", [0, 1, 3])
-def test_learn_logs_the_losses_that_apply(n_shaping: int, fusion: str, original_reward_auxiliary: bool):
-    model = make_model(make_pendulum(n_shaping), fusion=fusion, original_reward_auxiliary=original_reward_auxiliary)
+def test_learn_logs_the_losses_that_apply(n_shaping: int, fusion: str, original_reward_auxiliary: bool, transfer: str):
+    model = make_model(
+        make_pendulum(n_shaping), fusion=fusion, original_reward_auxiliary=original_reward_auxiliary, transfer=transfer
+    )
     model.learn(200, log_interval=1)
 
     has_auxiliary = n_shaping + original_reward_auxiliary > 0
     expected = {"train/critic_loss", "train/actor_loss", "train/ent_coef_loss"}
-    if has_auxiliary:
+    # The default trains pi_o with SAC's loss and the guide's pull; Eq. 8 and Eq. 5 are diagnostics, computed every
+    # diagnostic_interval gradient steps, and not logged as losses in between
+    if has_auxiliary and transfer == "guided":
+        expected |= {"train/guidance_loss"}
+    elif has_auxiliary:
         expected |= {"train/distillation_loss", "train/similarity_loss"}
     assert train_keys(model) == expected
     assert all(np.isfinite(model.logger.name_to_value[key]) for key in expected)

@@ -133,7 +133,9 @@ def test_under_sac_and_guided_the_loss_is_sacs_plus_exactly_the_guides_pull(env_
 def test_the_lambda_calculator_learns_on_diagnostic_steps_only():
     # learning_starts=40 with 40 steps: learn sets up the logger and buffer, and makes no update.
     kwargs = {**TINY, "learning_starts": 40}
-    model = MRF("MlpPolicy", "RandomWalk-v0", target_objective="sac", diagnostic_interval=5, seed=0, **kwargs)
+    model = MRF(
+        "MlpPolicy", "RandomWalk-v0", transfer="paper", target_objective="sac", diagnostic_interval=5, seed=0, **kwargs
+    )
     model.learn(40)
     assert model._n_updates == 0
     changed_at = []
@@ -178,10 +180,11 @@ def test_bad_target_objective_settings_are_refused(kwargs, message):
 
 
 def test_target_objective_and_diagnostic_interval_survive_save_and_load(tmp_path):
-    model = MRF("MlpPolicy", "RandomWalk-v0", target_objective="sac", diagnostic_interval=17, seed=0, **TINY)
+    options = dict(transfer="paper", target_objective="sac", diagnostic_interval=17)  # the paper's form has "bound"
+    model = MRF("MlpPolicy", "RandomWalk-v0", **options, seed=0, **TINY)
     model.save(tmp_path / "model")
     loaded = MRF.load(tmp_path / "model", env=gym.make("RandomWalk-v0"))
-    assert (loaded.target_objective, loaded.diagnostic_interval) == ("sac", 17)
+    assert (loaded.transfer, loaded.target_objective, loaded.diagnostic_interval) == ("paper", "sac", 17)
 
 
 @pytest.mark.parametrize("env_id", ["RandomWalk-v0", "Pendulum-v1"])

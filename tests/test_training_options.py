@@ -76,12 +76,10 @@ NON_DEFAULTS: dict[str, Any] = dict(
     reg_norm="absolute",
     kl_coef=2.0,
     fusion="advantage",
-    transfer="guided",
-    target_objective="sac",
+    transfer="paper",
     diagnostic_interval=3,
     guide_coef=3.0,
     guide_margin=0.05,
-    guide_eval_freq=30,
     guide_eval_episodes=1,
     behaviour="scheduled",
     behaviour_kwargs=dict(segment_length=7, auxiliary_segment_length=9),
@@ -96,6 +94,10 @@ NON_DEFAULTS: dict[str, Any] = dict(
 )
 # Not attributes of a saved model: what to learn from, evaluate on and where (SB3 does not save the device either).
 NOT_SAVED = {"policy", "env", "guide_eval_env", "device", "_init_setup_model"}
+# Set by transfer="paper" to what its form needs (kl_coef other than 1 needs Eq. 8, the evaluated guide needs
+# transfer="guided"), and saved and loaded in their own tests: test_target_objective_and_diagnostic_interval_survive_
+# save_and_load, test_the_evaluated_guide_is_logged_and_survives_save_and_load.
+SAVED_ELSEWHERE = {"target_objective", "guide_eval_freq"}
 # The attribute that holds a parameter, where SB3 names it otherwise.
 ATTRIBUTE = {"stats_window_size": "_stats_window_size"}
 
@@ -108,19 +110,23 @@ def comparable(value: Any) -> Any:
 def test_every_constructor_parameter_survives_save_and_load(tmp_path):
     parameters = set(inspect.signature(MRF.__init__).parameters) - {"self"}
     # A new parameter fails here until it is given a non-default value above, and so is checked below
-    assert parameters - NOT_SAVED == set(NON_DEFAULTS) | {"tensorboard_log"}
+    assert parameters - NOT_SAVED - SAVED_ELSEWHERE == set(NON_DEFAULTS) | {"tensorboard_log"}
 
     model = MRF("MlpPolicy", make_pendulum(), tensorboard_log=str(tmp_path / "tb"), **NON_DEFAULTS)
     model.learn(60)  # the options work together
     model.save(tmp_path / "mrf")
     loaded = MRF.load(tmp_path / "mrf", env=make_pendulum())
-    default = MRF("MlpPolicy", make_pendulum())
+    # Each value against the default of its own form (transfer="paper" sets the defaults of four others), and
+    # transfer against MRF's own default
+    default = MRF("MlpPolicy", make_pendulum(), transfer="paper")
+    assert MRF("MlpPolicy", make_pendulum()).transfer != NON_DEFAULTS["transfer"]
 
-    for name in sorted(parameters - NOT_SAVED):
+    for name in sorted(parameters - NOT_SAVED - SAVED_ELSEWHERE):
         attribute = ATTRIBUTE.get(name, name)
         expected = comparable(getattr(model, attribute))
         assert comparable(getattr(loaded, attribute)) == expected, name
-        assert comparable(getattr(default, attribute)) != expected, f"{name} did not take its non-default value"
+        if name != "transfer":
+            assert comparable(getattr(default, attribute)) != expected, f"{name} did not take its non-default value"
     assert loaded.behaviour_schedule.segment_length == 7
     assert loaded.behaviour_schedule.auxiliary_segment_length == 9
     assert loaded.policy.n_critics == 3 and loaded.policy.share_actor_trunk

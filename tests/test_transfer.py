@@ -157,7 +157,7 @@ def test_bad_evaluated_guide_settings_are_refused(kwargs, message):
 
 def test_the_evaluated_guide_needs_an_env_it_can_evaluate_on():
     model = MRF("MlpPolicy", far_goal_env(), transfer="guided", guide_eval_freq=50, seed=0, **TINY)
-    with pytest.raises(ValueError, match="the training env is not registered with gymnasium: pass guide_eval_env"):
+    with pytest.raises(ValueError, match=r"registered gymnasium env in this process .*: pass guide_eval_env"):
         model.learn(100)
     assert model.num_timesteps == 0  # refused before the first step, not at the first evaluation
     other = gym.make("RandomWalk-v0")
@@ -165,6 +165,15 @@ def test_the_evaluated_guide_needs_an_env_it_can_evaluate_on():
     with pytest.raises(ValueError, match=r"guide_eval_env observes Box.* wrapped as the training env is"):
         model.learn(100)
     assert model.num_timesteps == 0
+
+
+def test_by_default_the_evaluated_guide_turns_itself_off_with_a_warning_where_it_has_no_env():
+    model = MRF("MlpPolicy", far_goal_env(), seed=0, **TINY)
+    assert model.guide_eval_freq == 1000 and model.evaluated_guide is not None
+    with pytest.warns(UserWarning, match=r"The evaluated guide .* is off: .* Pass guide_eval_env=<a fresh env"):
+        model.learn(100)
+    assert model.num_timesteps == 100
+    assert model.guide_eval_freq == 0 and model.evaluated_guide is None
 
 
 def test_the_evaluated_guide_is_logged_and_survives_save_and_load(tmp_path):
@@ -278,7 +287,7 @@ def test_guided_loss_is_the_paper_loss_where_no_guide_is_preferred(env_id):
 
 
 def test_paper_transfer_computes_no_guide():
-    model = MRF("MlpPolicy", "RandomWalk-v0", seed=0, **TINY).learn(60)
+    model = MRF("MlpPolicy", "RandomWalk-v0", transfer="paper", seed=0, **TINY).learn(60)
     assert "guided_fraction" not in model.fusion_stats
 
 
@@ -346,6 +355,19 @@ def test_an_auxiliary_acts_its_own_segment_length_and_pi_o_the_shorter_one():
     assert set(schedule.steps_left[schedule.acting == 0].tolist()) == {5}  # the auxiliary
     assert set(schedule.steps_left[schedule.acting == 1].tolist()) == {2}  # pi_o
     # An episode's end still ends an auxiliary's segment.
+    schedule.record_step(np.zeros(1000), np.ones(1000, dtype=bool))
+    assert len(schedule.segment_starts()) == 1000
+
+
+def test_by_default_an_auxiliary_acts_to_its_episodes_end():
+    schedule = BehaviourSchedule(1000, 1, segment_length=2, seed=1)
+    schedule.choose(np.arange(1000), np.zeros((2, 1000)), progress_remaining=1.0)
+    auxiliary = schedule.acting == 0
+    assert 0 < auxiliary.sum() < 1000
+    for _ in range(2):
+        schedule.record_step(np.zeros(1000), np.zeros(1000, dtype=bool))
+    assert schedule.segment_starts().tolist() == np.flatnonzero(~auxiliary).tolist()  # pi_o's segments only
+    assert schedule.steps_left[auxiliary].min() > 10**9
     schedule.record_step(np.zeros(1000), np.ones(1000, dtype=bool))
     assert len(schedule.segment_starts()) == 1000
 
@@ -422,7 +444,11 @@ def test_bad_schedule_settings_are_refused(kwargs, message):
         (dict(guide_coef=-1.0), "guide_coef must be a finite number"),
         (dict(guide_margin=float("nan")), "guide_margin must be a finite number"),
         (dict(guide_eval_freq=-1), "guide_eval_freq must be a whole number of steps >= 0"),
-        (dict(guide_eval_freq=100), "guide_eval_freq pulls pi_o through the guided loss, which transfer='paper'"),
+        (
+            dict(transfer="paper", guide_eval_freq=100),
+            "guide_eval_freq pulls pi_o through the guided loss, which transfer='paper'",
+        ),
+        (dict(kl_coef=100.0), r"kl_coef=100.0 weights Eq. 8's KL term, and target_objective='sac' .* transfer='paper'"),
         (dict(transfer="guided", guide_eval_episodes=0), "guide_eval_episodes must be a whole number >= 1"),
     ],
 )
@@ -431,13 +457,30 @@ def test_bad_transfer_settings_are_refused(kwargs, message):
         MRF("MlpPolicy", "RandomWalk-v0", **kwargs)
 
 
+def test_transfer_sets_the_options_left_at_none_and_an_explicit_one_wins():
+    def options(model: MRF) -> tuple:
+        return model.behaviour, model.target_objective, model.episode_return_bound, model.guide_eval_freq
+
+    recommended = MRF("MlpPolicy", "RandomWalk-v0")
+    assert recommended.transfer == "guided"
+    assert options(recommended) == ("scheduled", "sac", True, 1000)
+    assert recommended.behaviour_schedule is not None and recommended.evaluated_guide is not None
+    paper = MRF("MlpPolicy", "RandomWalk-v0", transfer="paper")
+    assert options(paper) == ("target", "bound", False, 0)
+    assert paper.behaviour_schedule is None and paper.evaluated_guide is None
+    ablation = MRF("MlpPolicy", "RandomWalk-v0", behaviour="target", guide_eval_freq=0)
+    assert options(ablation) == ("target", "sac", True, 0)
+    assert MRF("MlpPolicy", "RandomWalk-v0", transfer="paper", kl_coef=100.0).kl_coef == 100.0
+
+
 def test_scheduled_behaviour_acts_with_auxiliaries_and_predict_with_pi_o_only(tmp_path):
     env = gym.make("RandomWalk-v0")
     model = MRF(
         "MlpPolicy",
         env,
         behaviour="scheduled",
-        behaviour_kwargs=dict(segment_length=2, final_share=0.5),
+        # pi_o's floor is a share of the segments: with segments of one length, also of the acting time
+        behaviour_kwargs=dict(segment_length=2, auxiliary_segment_length=2, final_share=0.5),
         seed=0,
         **TINY,
     )
@@ -453,7 +496,7 @@ def test_scheduled_behaviour_acts_with_auxiliaries_and_predict_with_pi_o_only(tm
 
 
 def test_schedule_state_survives_save_and_load(tmp_path):
-    model = MRF("MlpPolicy", "RandomWalk-v0", behaviour="scheduled", seed=0, **TINY).learn(200)
+    model = MRF("MlpPolicy", "RandomWalk-v0", seed=0, **TINY).learn(200)
     model.save(tmp_path / "model")
     loaded = MRF.load(tmp_path / "model", env=gym.make("RandomWalk-v0"))
     for attribute in ("acting", "steps_left", "acting_steps"):
@@ -467,7 +510,7 @@ def test_schedule_state_survives_save_and_load(tmp_path):
             getattr(loaded.behaviour_schedule.advantages, attribute),
             getattr(model.behaviour_schedule.advantages, attribute),
         )
-    assert (loaded.transfer, loaded.behaviour) == ("paper", "scheduled")
+    assert (loaded.transfer, loaded.behaviour, loaded.guide_eval_freq) == ("guided", "scheduled", 1000)
 
 
 def test_scheduled_behaviour_with_several_envs():
@@ -520,8 +563,9 @@ def test_the_evaluated_guide_passes_on_a_goal_that_q_o_has_never_seen():
     Only ``pi_o`` acts, and its own sampled actions do not reach the goal, so ``Q_o`` never sees it and the critic's
     guide prefers nothing; the ``progress`` policy learns off-policy to walk there, and an evaluation shows it.
     """
-    options = dict(transfer="guided", **FAR_GOAL_LEARNING)
-    critic_guide_alone = MRF("MlpPolicy", far_goal_env(), **options).learn(2_000)
+    only_pi_o_acts = dict(behaviour="target", target_objective="bound", episode_return_bound=False)
+    options = dict(transfer="guided", **only_pi_o_acts, **FAR_GOAL_LEARNING)
+    critic_guide_alone = MRF("MlpPolicy", far_goal_env(), guide_eval_freq=0, **options).learn(2_000)
     assert not reaches_goal(critic_guide_alone)
     evaluations = EvaluatedReturns()
     model = MRF(

@@ -178,10 +178,8 @@ def test_sampler_searches_mrf_knobs_and_builds_an_mrf(registered_zoo):
         kwargs = zoo.sample_mrf_params(trial, n_actions=1, n_envs=1, additional_args={})
         study.tell(trial, 0.0)
         assert {
-            "reg_coef",
-            "reg_norm",
-            "kl_coef",
-            "fusion",
+            "guide_coef",
+            "guide_margin",
             "original_reward_auxiliary",
             "learning_rate",
             "gamma",
@@ -328,7 +326,7 @@ def _optimize(env_id: str, log_folder: Path, *params: str) -> optuna.Study:
 def test_zoo_optimize_on_a_box_env_completes_its_trials_and_searches_edac(tmp_path):
     study = _optimize("Pendulum-v1", tmp_path)
     assert "critic_diversity_coef" in study.trials[0].params
-    assert all("reg_coef" in trial.params for trial in study.trials)
+    assert all("guide_coef" in trial.params for trial in study.trials)
 
 
 @needs_hook
@@ -337,7 +335,7 @@ def test_zoo_optimize_on_a_discrete_env_completes_its_trials_without_edac(env_id
     # A small buffer_size (not searched): HungryThirsty's mrf.yml entry has 200k
     study = _optimize(env_id, tmp_path, "buffer_size:1000")
     assert all("critic_diversity_coef" not in trial.params for trial in study.trials)
-    assert all("reg_coef" in trial.params for trial in study.trials)
+    assert all("guide_coef" in trial.params for trial in study.trials)
 
 
 @needs_hook
@@ -371,7 +369,7 @@ def test_two_workers_share_one_journal_file_study(tmp_path):
     journal = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(storage)))
     study = optuna.load_study(study_name="shared", storage=journal)
     assert len(study.get_trials(states=[optuna.trial.TrialState.COMPLETE])) == 2
-    assert all("reg_coef" in trial.params for trial in study.trials)
+    assert all("guide_coef" in trial.params for trial in study.trials)
 
 
 # ---------------------------------------------------------------- installs

@@ -27,10 +27,10 @@ class EnvSetup:
     :param dense_return: also evaluate pi_o on ``r_o + sum_i f_i`` (Lunar Lander: gymnasium's own return)
     :param small_hyperparams: zoo overrides of the ``small`` budget for every method (e.g. an earlier
         ``learning_starts`` where the yml's would take most of the small budget)
-    :param paper_list_hyperparams: zoo overrides that give the paper's methods (``MRF_METHODS``,
-        ``PAPER_BOUND_METHOD``, ``component_lists``) the paper's own shaping list, where ``mrf.yml``'s entry adds a
-        term beyond it (the novelty terms of Hungry-Thirsty and the paper's Mountain Car); the transfer methods keep
-        the entry's list
+    :param paper_form_hyperparams: zoo overrides of the paper's methods (``MRF_METHODS``, ``PAPER_BOUND_METHOD``,
+        ``component_lists``): the paper's own shaping list, where ``mrf.yml``'s entry adds a term beyond it (the
+        novelty terms of Hungry-Thirsty and the paper's Mountain Car; the transfer methods keep the entry's list), and
+        the paper form's tuned ``kl_coef``, which the entries of the default (the recommended set) do not set
     :param component_lists: methods that run ``mrf.yml``'s own entry with another shaping list, each
         with the ``env_kwargs`` that select it (Hungry-Thirsty: the paper's MRF_5)
     """
@@ -44,12 +44,12 @@ class EnvSetup:
     methods: tuple[str, ...] = ()
     dense_return: bool = False
     small_hyperparams: dict[str, Any] = field(default_factory=dict)
-    paper_list_hyperparams: dict[str, Any] = field(default_factory=dict)
+    paper_form_hyperparams: dict[str, Any] = field(default_factory=dict)
     component_lists: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 MRF_METHODS = ("mrf", "mrf_reg", "mrf_reg_adv")
-# mrf_reg under the paper's own Eq. 8 (kl_coef 1), on the envs whose mrf.yml entry sets another kl_coef
+# mrf_reg under the paper's own Eq. 8 (kl_coef 1), on the envs whose paper form sets another kl_coef
 PAPER_BOUND_METHOD = "mrf_reg_kl1"
 # Sec. 4.2's shorter list on Hungry-Thirsty: MRF_5 is r1..r3 and the f = 0 auxiliary. Its MRF_7 (r1..r5 and
 # the f = 0 auxiliary) is the yml's entry as it is, which mrf_reg_adv runs.
@@ -62,39 +62,68 @@ HUNGRY_THIRSTY_LISTS = {"mrf_5": {"distance_shaping": False}}
 # mrf_transfer_hold_sac is that with SAC's own loss on Q_o in Eq. 8's place, lambda a diagnostic only, and
 # mrf_transfer_eval that with the evaluated guide: every 1000 steps each policy is evaluated on r_o (2 episodes),
 # and pi_o is pulled towards an auxiliary whose return beats its own.
+# Each method spells out every transfer option, whatever MRF's defaults are (the recommended set since it became the
+# default; an auxiliary acts to its episode's end by default, and the methods that ran before that set 100 steps).
+PAPER_FORM = {
+    "transfer": "paper",
+    "behaviour": "target",
+    "target_objective": "bound",
+    "episode_return_bound": False,
+    "guide_eval_freq": 0,
+    "target_bootstrap": "own",
+}
+SHORT_SEGMENTS = {"behaviour_kwargs": {"auxiliary_segment_length": 100}}
+HELD_SEGMENTS = {"behaviour_kwargs": {"auxiliary_segment_length": 1000}}
 TRANSFER_METHODS: dict[str, dict[str, Any]] = {
-    "mrf_paper": {"transfer": "paper", "behaviour": "target", "target_bootstrap": "own"},
-    "mrf_guided": {"transfer": "guided", "behaviour": "target", "target_bootstrap": "own"},
-    "mrf_scheduled": {"transfer": "paper", "behaviour": "scheduled", "target_bootstrap": "own"},
-    "mrf_transfer": {"transfer": "guided", "behaviour": "scheduled", "target_bootstrap": "own"},
-    "mrf_transfer_best": {"transfer": "guided", "behaviour": "scheduled", "target_bootstrap": "best"},
-    "mrf_transfer_ret": {"transfer": "guided", "behaviour": "scheduled", "episode_return_bound": True},
-    "mrf_transfer_ret_pref": {
+    "mrf_paper": PAPER_FORM,
+    "mrf_guided": {**PAPER_FORM, "transfer": "guided"},
+    "mrf_scheduled": {**PAPER_FORM, "behaviour": "scheduled", **SHORT_SEGMENTS},
+    "mrf_transfer": {**PAPER_FORM, "transfer": "guided", "behaviour": "scheduled", **SHORT_SEGMENTS},
+    "mrf_transfer_best": {
+        **PAPER_FORM,
+        "transfer": "guided",
+        "behaviour": "scheduled",
+        "target_bootstrap": "best",
+        **SHORT_SEGMENTS,
+    },
+    "mrf_transfer_ret": {
+        **PAPER_FORM,
         "transfer": "guided",
         "behaviour": "scheduled",
         "episode_return_bound": True,
-        "behaviour_kwargs": {"preferred_share": 0.5},
+        **SHORT_SEGMENTS,
+    },
+    "mrf_transfer_ret_pref": {
+        **PAPER_FORM,
+        "transfer": "guided",
+        "behaviour": "scheduled",
+        "episode_return_bound": True,
+        "behaviour_kwargs": {"auxiliary_segment_length": 100, "preferred_share": 0.5},
     },
     "mrf_transfer_hold": {
+        **PAPER_FORM,
         "transfer": "guided",
         "behaviour": "scheduled",
         "episode_return_bound": True,
-        "behaviour_kwargs": {"auxiliary_segment_length": 1000},
+        **HELD_SEGMENTS,
     },
     "mrf_transfer_hold_sac": {
+        **PAPER_FORM,
         "transfer": "guided",
         "behaviour": "scheduled",
         "episode_return_bound": True,
-        "behaviour_kwargs": {"auxiliary_segment_length": 1000},
         "target_objective": "sac",
+        **HELD_SEGMENTS,
     },
+    # MRF's defaults
     "mrf_transfer_eval": {
         "transfer": "guided",
         "behaviour": "scheduled",
-        "episode_return_bound": True,
-        "behaviour_kwargs": {"auxiliary_segment_length": 1000},
         "target_objective": "sac",
+        "episode_return_bound": True,
         "guide_eval_freq": 1000,
+        "target_bootstrap": "own",
+        **HELD_SEGMENTS,
     },
 }
 # SAC on r_o plus the novelty term of the env's mrf.yml entry, summed in: the exploration bonus without MRF, on the
@@ -127,6 +156,9 @@ MOUNTAIN_CAR = EnvSetup(
     solve_threshold=90.0,
     discrete=False,
     methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *TRANSFER_METHODS, "sac_gsde", "tqc"),
+    # Under Eq. 8 (kl_coef 1) pi_o did not follow the speed policy, which scored 93-98 while pi_o stayed at 0; the
+    # mrf.yml entries set 100 until the recommended set, which has no kl_coef, became MRF's default
+    paper_form_hyperparams={"kl_coef": 100.0},
 )
 ENVS: dict[str, EnvSetup] = {
     # Goal: +100 at S_G, -0.1 per step, so any return above 90 reached the goal (the best is 99.8).
@@ -149,7 +181,7 @@ ENVS: dict[str, EnvSetup] = {
         discrete=True,
         methods=("sac", "sac_rs", NOVELTY_METHOD, *MRF_METHODS, *HUNGRY_THIRSTY_LISTS, *TRANSFER_METHODS, "dqn"),
         component_lists=HUNGRY_THIRSTY_LISTS,
-        paper_list_hyperparams={"env_wrapper": None},
+        paper_form_hyperparams={"env_wrapper": None},
     ),
     # The paper's task and shaping (approach and the adverse away) and the zoo's standard id with the speed and
     # approach shaping of sb3_mrf.shaping_sets (the speed term's own policy reaches the goal without exploration
@@ -158,7 +190,7 @@ ENVS: dict[str, EnvSetup] = {
     "MountainCarContinuousShaped-v0": replace(
         MOUNTAIN_CAR,
         methods=(*MOUNTAIN_CAR.methods, NOVELTY_METHOD),
-        paper_list_hyperparams={"env_wrapper": None},
+        paper_form_hyperparams={**MOUNTAIN_CAR.paper_form_hyperparams, "env_wrapper": None},
     ),
     "MountainCarContinuous-v0": MOUNTAIN_CAR,
     # Sparse r_o: the terminal +-100 and the fuel costs. 50 or more: landed (provisional threshold).
@@ -271,14 +303,15 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
     - ``mrf``: ``mrf.yml`` with ``reg_coef 0`` (the paper's basic MRF), raw-Q fusion.
     - ``mrf_reg``: ``mrf.yml``'s ``reg_coef`` (MRF's default 1.0 where the entry sets none), raw-Q fusion.
     - ``mrf_reg_adv``: as ``mrf_reg`` with ``fusion: advantage`` (docs/mrf.md, "A known weakness").
-    - ``mrf_reg_kl1``: as ``mrf_reg`` with ``kl_coef: 1``, the paper's Eq. 8, where the entry sets another.
-      These four keep ``transfer: paper`` and ``behaviour: target``, whatever MRF's defaults are.
-    - ``mrf_paper``, ``mrf_guided``, ``mrf_scheduled``, ``mrf_transfer``: ``mrf.yml``'s entry with ``kl_coef: 1``
-      and the ``transfer`` and ``behaviour`` of ``TRANSFER_METHODS``.
+    - ``mrf_reg_kl1``: as ``mrf_reg`` with ``kl_coef: 1``, the paper's Eq. 8, where ``paper_form_hyperparams`` sets
+      another.
+      These four run the paper's form (``PAPER_FORM``) with the env's ``paper_form_hyperparams``.
+    - ``mrf_paper``, ``mrf_guided``, ``mrf_scheduled``, ``mrf_transfer``, ...: ``mrf.yml``'s entry with
+      ``kl_coef: 1`` and the transfer options of ``TRANSFER_METHODS``; ``mrf_transfer_eval`` is MRF's default.
     - ``mrf_transfer_eval_2q`` (Hopper): ``mrf_transfer_eval`` with SAC's 2 critics per component in place of
       the entry's EDAC ensemble of 5 and its diversity term.
-    - ``mrf_5`` (Hungry-Thirsty, Sec. 4.2): ``mrf.yml``'s entry unchanged but for the paper's MRF_5
-      shaping list (``EnvSetup.component_lists``). The entry as it is, MRF_7, is ``mrf_reg_adv``.
+    - ``mrf_5`` (Hungry-Thirsty, Sec. 4.2): ``mrf.yml``'s entry in the paper's form with the paper's MRF_5
+      shaping list (``EnvSetup.component_lists``). The paper's MRF_7 is ``mrf_reg_adv``.
     - ``dqn``: SB3's DQN, ``hyperparams/dqn_original.yml`` (discrete envs).
     - ``sac_gsde``: the zoo's tuned SAC with gSDE, ``hyperparams/sac_gsde.yml`` (Mountain Car).
     - ``tqc``: sb3-contrib's TQC on ``r_o`` with the zoo's tuned entry of the underlying task,
@@ -333,7 +366,7 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         reg_coef = 0.0 if method == "mrf" else float(entry.get("reg_coef", 1.0))
         fusion = "advantage" if method == "mrf_reg_adv" else "q"
         spec.hyperparams = {"reg_coef": reg_coef, "fusion": fusion, "callback": [diagnostics]}
-        spec.hyperparams.update({**TRANSFER_METHODS["mrf_paper"], **setup.paper_list_hyperparams})
+        spec.hyperparams.update({**TRANSFER_METHODS["mrf_paper"], **setup.paper_form_hyperparams})
         if method == PAPER_BOUND_METHOD:
             spec.hyperparams["kl_coef"] = 1.0
     elif method in TRANSFER_METHODS:
@@ -345,7 +378,7 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         spec.hyperparams = {**recommended, **TWO_CRITICS_HYPERPARAMS, "kl_coef": 1.0, "callback": [diagnostics]}
     elif method in setup.component_lists:
         spec.hyperparams = {"env_kwargs": setup.component_lists[method], "callback": [diagnostics]}
-        spec.hyperparams.update({**TRANSFER_METHODS["mrf_paper"], **setup.paper_list_hyperparams})
+        spec.hyperparams.update({**TRANSFER_METHODS["mrf_paper"], **setup.paper_form_hyperparams})
     elif method in HUNGRY_THIRSTY_LISTS:
         raise ValueError(f"{method} is one of Hungry-Thirsty's shaping lists (Sec. 4.2), not defined on {env_id}")
     elif method == "dqn":

@@ -2,6 +2,7 @@ import io
 import math
 import pathlib
 import random
+import warnings
 from collections import defaultdict
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
@@ -52,6 +53,7 @@ from sb3_mrf.mrf.report import ShapingReport, evaluate_components, monitored, re
 from sb3_mrf.mrf.transfer import (
     BEHAVIOURS,
     TARGET_BOOTSTRAPS,
+    TRANSFER_DEFAULTS,
     TRANSFERS,
     BehaviourSchedule,
     EvaluatedGuide,
@@ -164,10 +166,13 @@ class MRF(OffPolicyAlgorithm):
 
     The environment must emit its ``n`` shaping rewards ``f_i`` in ``info["shaping_rewards"]`` and name them
     in ``shaping_names`` (see ``sb3_mrf.ShapingRewardWrapper``). Auxiliary component ``i`` learns SAC on
-    ``r_o + f_i``; the target component ``o`` learns its critic on ``r_o`` and its policy ``pi_o`` only
-    through the distillation bound of Eq. 8. The environment is acted in with ``pi_o``. With ``n = 0`` (and
-    no extra auxiliary component) MRF is SAC. Box actions use tanh-squashed Gaussian policies as SAC;
-    Discrete actions use categorical policies and exact expectations over actions (SAC-Discrete).
+    ``r_o + f_i``; the target component ``o`` learns its critic on ``r_o``. By default (``transfer="guided"``, the
+    recommended set) ``pi_o`` learns SAC's loss on ``Q_o`` plus a pull towards an auxiliary policy where ``Q_o`` or
+    an evaluation on ``r_o`` rates that policy higher, and the auxiliary policies act part of the training episodes.
+    With ``transfer="paper"`` it is the paper's form: ``pi_o`` learns only through the distillation bound of Eq. 8,
+    and acts alone (``docs/mrf.md``, "Transfer", says why the default differs). With ``n = 0`` (and no extra
+    auxiliary component) MRF is SAC. Box actions use tanh-squashed Gaussian policies as SAC; Discrete actions use
+    categorical policies and exact expectations over actions (SAC-Discrete).
 
     :param policy: the policy model to use (``"MlpPolicy"``, ``"CnnPolicy"`` for images, ``"MultiInputPolicy"`` for
         Dict observations)
@@ -197,21 +202,25 @@ class MRF(OffPolicyAlgorithm):
     :param reg_norm: the regulariser's penalty on the weight ``w_i`` of a component whose action gradient
         disagrees with ``Q_o``'s: ``"squared"``, the paper's ``w_i^2``, or ``"absolute"``, ``|w_i|``, which keeps
         pulling a muted component's weight to 0 (an option beyond the paper, see the docs)
-    :param kl_coef: weight of Eq. 8's KL term; 1 is the paper's bound, under which the auxiliary policies'
-        pull on ``pi_o`` through the KL cancels against their ``log pi_i`` in the bound's second term, so that
-        ``pi_o`` follows ``Q_o`` alone. Above 1, ``pi_o`` distils the auxiliary policies that lambda trusts
-        (an option beyond the paper, see the docs)
+    :param kl_coef: weight of Eq. 8's KL term, an option of ``target_objective="bound"`` (the paper's form); 1 is
+        the paper's bound, under which the auxiliary policies' pull on ``pi_o`` through the KL cancels against their
+        ``log pi_i`` in the bound's second term, so that ``pi_o`` follows ``Q_o`` alone. Above 1, ``pi_o`` distils
+        the auxiliary policies that lambda trusts (an option beyond the paper, see the docs)
     :param fusion: ``"q"``, the paper's fusion of raw critic values, or ``"advantage"``, the offset- and
         scale-free fusion of advantages (``docs/mrf.md``, "A known weakness")
-    :param transfer: how ``pi_o`` learns from the auxiliary policies: ``"paper"``, Eq. 8 alone, or ``"guided"``,
-        Eq. 8 plus critic-guided distillation, a pull ``beta(s) KL(pi_o || pi_g)`` towards the auxiliary policy
-        ``g`` whose action the target critic ``Q_o`` rates highest, only where it rates it above ``pi_o``'s own
-        (beyond the paper, see ``docs/mrf.md``, "Transfer")
-    :param target_objective: what trains ``pi_o`` besides the guided pull: ``"bound"``, Eq. 8 (the paper), or
-        ``"sac"``, SAC's own loss on ``Q_o``, which Eq. 8 equals up to a gap that lambda drives to zero. Under
-        ``"sac"`` the lambda calculator, Eq. 5 and the fusion move nothing of ``pi_o``: they are computed every
-        ``diagnostic_interval`` gradient steps for the diagnostics alone. With ``transfer="paper"``, ``"sac"`` is SAC
-        on ``r_o`` for ``pi_o``: the "no transfer" ablation (beyond the paper, see ``docs/mrf.md``, "Transfer")
+    :param transfer: how ``pi_o`` learns from the auxiliary policies: ``"guided"`` (default), critic-guided
+        distillation, a pull ``beta(s) KL(pi_o || pi_g)`` towards the auxiliary policy ``g`` whose action the target
+        critic ``Q_o`` rates highest, only where it rates it above ``pi_o``'s own (beyond the paper, see
+        ``docs/mrf.md``, "Transfer"), or ``"paper"``, Eq. 8 alone. It also sets the defaults of the four options
+        below that are left at None: under ``"guided"`` the recommended set (``behaviour="scheduled"``,
+        ``target_objective="sac"``, ``episode_return_bound=True``, ``guide_eval_freq=1000``), under ``"paper"`` the
+        paper's form (``"target"``, ``"bound"``, False, 0)
+    :param target_objective: what trains ``pi_o`` besides the guided pull (None: by ``transfer``): ``"bound"``,
+        Eq. 8 (the paper), or ``"sac"``, SAC's own loss on ``Q_o``, which Eq. 8 equals up to a gap that lambda drives
+        to zero. Under ``"sac"`` the lambda calculator, Eq. 5 and the fusion move nothing of ``pi_o``: they are
+        computed every ``diagnostic_interval`` gradient steps for the diagnostics alone. With ``transfer="paper"``,
+        ``"sac"`` is SAC on ``r_o`` for ``pi_o``: the "no transfer" ablation (beyond the paper, see ``docs/mrf.md``,
+        "Transfer")
     :param diagnostic_interval: under ``target_objective="sac"``, the gradient steps between two computations of
         lambda, Eq. 5 and the fusion (and steps of the lambda calculator), which feed ``fusion_stats`` and the
         shaping report
@@ -220,15 +229,16 @@ class MRF(OffPolicyAlgorithm):
         mean ``|Q_o|``, below which a state is not guided
     :param guide_eval_freq: under ``transfer="guided"``, evaluate every policy on ``r_o`` each ``guide_eval_freq``
         environment steps, and pull ``pi_o`` on every state towards the auxiliary whose return beats its own by more
-        than 10% (``sb3_mrf.mrf.transfer.EvaluatedGuide``); 0 (default): the critic's guide alone. The evaluation
-        episodes do not enter the replay buffer or ``num_timesteps`` (beyond the paper, see ``docs/mrf.md``,
-        "Transfer")
+        than 10% (``sb3_mrf.mrf.transfer.EvaluatedGuide``); 0: the critic's guide alone; None: by ``transfer``. The
+        evaluation episodes do not enter the replay buffer or ``num_timesteps`` (beyond the paper, see
+        ``docs/mrf.md``, "Transfer")
     :param guide_eval_episodes: deterministic episodes per policy and evaluation
     :param guide_eval_env: the env of those evaluations, whose reward is ``r_o``; None: a fresh copy of the
-        training env's registered env (not saved with the model)
-    :param behaviour: which policies act in the env during training: ``"target"``, ``pi_o`` alone (the paper), or
-        ``"scheduled"``, segments acted by an auxiliary policy chosen by ``Q_o``'s rating (beyond the paper).
-        ``predict`` always acts with ``pi_o``
+        training env's registered env (not saved with the model). An env built by hand is not registered: pass
+        one here, or ``guide_eval_freq=0``
+    :param behaviour: which policies act in the env during training (None: by ``transfer``): ``"target"``,
+        ``pi_o`` alone (the paper), or ``"scheduled"``, segments acted by an auxiliary policy chosen by ``Q_o``'s
+        rating (beyond the paper). ``predict`` always acts with ``pi_o``
     :param behaviour_kwargs: keyword arguments of ``sb3_mrf.mrf.transfer.BehaviourSchedule`` (``segment_length``,
         ``auxiliary_segment_length``, ``initial_share``, ``final_share``, ``anneal_fraction``, ``greedy_fraction``,
         ``preferred_share``; its ``preference_margin`` defaults to ``guide_margin`` and its ``discount`` to ``gamma``)
@@ -237,7 +247,7 @@ class MRF(OffPolicyAlgorithm):
         what an auxiliary policy reaches (beyond the paper, see ``docs/mrf.md``, "Transfer")
     :param episode_return_bound: raise the target critic's Eq. 6 target to the discounted return on ``r_o`` that the
         stored episode collected from that step, where the episode ended at a terminal state (beyond the paper:
-        the lower bound of self-imitation learning, see ``docs/mrf.md``, "Transfer")
+        the lower bound of self-imitation learning, see ``docs/mrf.md``, "Transfer"); None: by ``transfer``
     :param original_reward_auxiliary: add one auxiliary component with ``f = 0`` (a second learner of ``r_o``,
         paper Sec. 4.2) that ``pi_o`` can polarise onto
     :param critic_diversity_coef: ``eta`` of EDAC's ensemble-diversity term (An et al. 2021) in the critic
@@ -286,18 +296,18 @@ class MRF(OffPolicyAlgorithm):
         reg_norm: str = "squared",
         kl_coef: float = 1.0,
         fusion: str = "q",
-        transfer: str = "paper",
-        target_objective: str = "bound",
+        transfer: str = "guided",
+        target_objective: str | None = None,
         diagnostic_interval: int = 250,
         guide_coef: float = 10.0,
         guide_margin: float = 0.01,
-        guide_eval_freq: int = 0,
+        guide_eval_freq: int | None = None,
         guide_eval_episodes: int = 2,
         guide_eval_env: GymEnv | None = None,
-        behaviour: str = "target",
+        behaviour: str | None = None,
         behaviour_kwargs: dict[str, Any] | None = None,
         target_bootstrap: str = "own",
-        episode_return_bound: bool = False,
+        episode_return_bound: bool | None = None,
         original_reward_auxiliary: bool = False,
         critic_diversity_coef: float = 0.0,
         stats_window_size: int = 100,
@@ -317,11 +327,31 @@ class MRF(OffPolicyAlgorithm):
         if not (math.isfinite(kl_coef) and kl_coef >= 0):
             raise ValueError(f"kl_coef must be a finite number >= 0 (1 is the paper's Eq. 8), got {kl_coef!r}")
         if transfer not in TRANSFERS:
-            raise ValueError(f"transfer must be one of {TRANSFERS} ('paper' is Eq. 8 alone), got {transfer!r}")
+            raise ValueError(
+                f"transfer must be one of {TRANSFERS} ('guided' is the recommended set, 'paper' the paper's form), "
+                f"got {transfer!r}"
+            )
+        chosen = {
+            "behaviour": behaviour,
+            "target_objective": target_objective,
+            "episode_return_bound": episode_return_bound,
+            "guide_eval_freq": guide_eval_freq,
+        }
+        resolved = {
+            name: TRANSFER_DEFAULTS[transfer][name] if chosen[name] is None else chosen[name] for name in chosen
+        }
+        behaviour, target_objective = resolved["behaviour"], resolved["target_objective"]
+        episode_return_bound, guide_eval_freq = resolved["episode_return_bound"], resolved["guide_eval_freq"]
         if target_objective not in TARGET_OBJECTIVES:
             raise ValueError(
                 f"target_objective must be one of {TARGET_OBJECTIVES} ('bound' is the paper's Eq. 8, 'sac' is SAC's "
                 f"own loss on Q_o), got {target_objective!r}"
+            )
+        if target_objective == "sac" and kl_coef != 1.0:
+            raise ValueError(
+                f"kl_coef={kl_coef!r} weights Eq. 8's KL term, and target_objective='sac' (the default of "
+                "transfer='guided') trains pi_o with SAC's loss, without Eq. 8: drop kl_coef, or use the paper's form, "
+                "transfer='paper'."
             )
         if not (isinstance(diagnostic_interval, int | np.integer) and diagnostic_interval >= 1):
             raise ValueError(
@@ -390,6 +420,8 @@ class MRF(OffPolicyAlgorithm):
         self.guide_coef = guide_coef
         self.guide_margin = guide_margin
         self.guide_eval_freq = guide_eval_freq
+        # Left at None: the evaluated guide turns itself off, with a warning, where it has no env to evaluate on
+        self.guide_eval_by_default = chosen["guide_eval_freq"] is None
         self.guide_eval_episodes = guide_eval_episodes
         self.guide_eval_env = guide_eval_env
         self.behaviour = behaviour
@@ -1050,11 +1082,22 @@ class MRF(OffPolicyAlgorithm):
         """The evaluated guide's env, checked before training starts, so that a bad one fails at once."""
         if self.guide_eval_env is None:
             self.guide_eval_env = registered_eval_env(self.env, self.seed)
-            if self.guide_eval_env is None:
-                raise ValueError(
-                    "guide_eval_freq evaluates every policy on an env whose reward is r_o, and the training env is not "
-                    "registered with gymnasium: pass guide_eval_env=..., or set guide_eval_freq=0."
-                )
+        if self.guide_eval_env is None and self.guide_eval_by_default:
+            warnings.warn(
+                "The evaluated guide (guide_eval_freq, on by default under transfer='guided') is off: it evaluates "
+                "every policy on an env whose reward is r_o, and MRF copies only a registered gymnasium env in this "
+                "process (not an env built by hand, nor SubprocVecEnv's sub-envs). Pass guide_eval_env=<a fresh env "
+                "like the training one> to turn it on, or guide_eval_freq=0 to silence this warning.",
+                stacklevel=5,  # the user's learn() call, through MRF's and SB3's learn and _setup_learn
+            )
+            self.guide_eval_freq, self.evaluated_guide = 0, None
+            return
+        if self.guide_eval_env is None:
+            raise ValueError(
+                "guide_eval_freq evaluates every policy on an env whose reward is r_o, and MRF copies only a "
+                "registered gymnasium env in this process (not an env built by hand, nor SubprocVecEnv's sub-envs): "
+                "pass guide_eval_env=..., or set guide_eval_freq=0."
+            )
         self.guide_eval_env = monitored(self.guide_eval_env)
         if self.guide_eval_env.observation_space != self.observation_space:
             raise ValueError(

@@ -12,7 +12,7 @@ from stable_baselines3.common.env_util import is_wrapped
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.type_aliases import GymEnv
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize
 
 from sb3_mrf.mrf.transfer import critic_guidance
 
@@ -143,12 +143,19 @@ def registered_eval_env(
     """
     A fresh copy of the training env's registered env, by its spec's id and kwargs only (the spec's recorded
     wrappers include the zoo's ``Monitor`` and ``env_wrapper``), optionally under ``wrapper``, with a
-    ``Monitor`` on top; None when the env is not registered. Shaping wrappers leave the reward alone, so its
-    reward is ``r_o``. It is reset once with ``seed``, as the zoo seeds its eval env, so that evaluations repeat.
+    ``Monitor`` on top. Shaping wrappers leave the reward alone, so its reward is ``r_o``. It is reset once with
+    ``seed``, as the zoo seeds its eval env, so that evaluations repeat.
+
+    None when the env is not registered, or when its sub-envs live in other processes (``SubprocVecEnv``): a spec
+    records its wrappers' arguments, a ``ShapingRewardWrapper``'s lambdas among them, and a worker that has to send
+    back what cannot be pickled dies.
     """
-    spec = training_env.get_attr("spec")[0]
-    if spec is None:
+    in_process = training_env
+    while isinstance(in_process, VecEnvWrapper):
+        in_process = in_process.venv
+    if not isinstance(in_process, DummyVecEnv) or in_process.envs[0].spec is None:
         return None
+    spec = in_process.envs[0].spec
     env = gym.make(spec.id, **spec.kwargs)
     eval_env = Monitor(wrapper(env) if wrapper else env)
     eval_env.reset(seed=seed)

@@ -21,6 +21,18 @@ import torch as th
 from stable_baselines3.common.utils import LinearSchedule
 
 TRANSFERS = ("paper", "guided")
+# What each `transfer` sets where MRF's other transfer options are left at None: under "guided" the recommended set
+# (docs/mrf.md, "Transfer"; an auxiliary acts to its episode's end by BehaviourSchedule's default), under "paper" the
+# paper's Algorithm 1 with Eq. 8 as it is.
+TRANSFER_DEFAULTS = {
+    "guided": {
+        "behaviour": "scheduled",
+        "target_objective": "sac",
+        "episode_return_bound": True,
+        "guide_eval_freq": 1000,
+    },
+    "paper": {"behaviour": "target", "target_objective": "bound", "episode_return_bound": False, "guide_eval_freq": 0},
+}
 BEHAVIOURS = ("target", "scheduled")
 TARGET_BOOTSTRAPS = ("own", "best")
 
@@ -146,8 +158,8 @@ class BehaviourSchedule:
     """
     Which policy acts in each sub-env: ``pi_o`` or an auxiliary policy, chosen afresh every segment.
 
-    A segment is ``segment_length`` steps (``auxiliary_segment_length`` when an auxiliary acts it), or the rest of
-    an episode. At a segment's start the auxiliaries
+    A segment is ``segment_length`` steps when ``pi_o`` acts it and ``auxiliary_segment_length`` when an auxiliary
+    does, or the rest of an episode, by default an auxiliary's. At a segment's start the auxiliaries
     together get the share ``auxiliary_share(progress)``, annealed linearly from ``initial_share`` to
     ``final_share`` over the first ``anneal_fraction`` of training; ``pi_o`` keeps the rest, at least
     ``1 - initial_share``. Within the auxiliaries' share, ``greedy_fraction`` goes to the auxiliary whose action
@@ -164,10 +176,11 @@ class BehaviourSchedule:
 
     :param n_envs: sub-envs
     :param n_auxiliary: ``m``
-    :param segment_length: steps per segment
-    :param auxiliary_segment_length: steps per segment that an auxiliary acts (None: ``segment_length``). Longer
-        than the episodes, an auxiliary chosen mid-episode acts to the episode's end: in a sparse task a goal
-        needs one policy's steps in a row, and ``pi_o``'s segments still start every episode.
+    :param segment_length: steps per segment that ``pi_o`` acts
+    :param auxiliary_segment_length: steps per segment that an auxiliary acts; None (default): to the episode's end.
+        In a sparse task a goal needs one policy's steps in a row, and ``pi_o``'s segments still start every
+        episode. On Mountain Car, with segments of 100 steps, one seed failed with both auxiliary policies at 93 on
+        ``r_o`` (``docs/mrf.md``, "Transfer")
     :param initial_share: the auxiliaries' share at the start of training
     :param final_share: their share after annealing
     :param anneal_fraction: the fraction of training over which the share anneals
@@ -195,11 +208,9 @@ class BehaviourSchedule:
         discount: float = 0.99,
         seed: int | None = None,
     ):
-        if auxiliary_segment_length is None:
-            auxiliary_segment_length = segment_length
         lengths = {"segment_length": segment_length, "auxiliary_segment_length": auxiliary_segment_length}
         for name, length in lengths.items():
-            if length < 1:
+            if length is not None and length < 1:
                 raise ValueError(f"{name} must be at least 1 step, got {length}")
         shares = (("initial_share", initial_share), ("final_share", final_share), ("preferred_share", preferred_share))
         for name, value in shares:
@@ -271,7 +282,9 @@ class BehaviourSchedule:
         draws = self.rng.random((len(envs), 1))
         self.acting[envs] = (draws > probabilities.cumsum(axis=1)).sum(axis=1).clip(max=self.n_auxiliary)
         chosen = self.acting[envs]
-        self.steps_left[envs] = np.where(chosen == self.n_auxiliary, self.segment_length, self.auxiliary_segment_length)
+        # An auxiliary acting to the episode's end gets more steps than any episode has: `record_step` ends it.
+        auxiliary_steps = self.auxiliary_segment_length or np.iinfo(np.int64).max
+        self.steps_left[envs] = np.where(chosen == self.n_auxiliary, self.segment_length, auxiliary_steps)
 
     def record_step(self, rewards: np.ndarray, dones: np.ndarray) -> None:
         """Count one step of every sub-env, with its reward ``r_o``; an episode's end also ends its segment."""
