@@ -116,13 +116,11 @@ class StronglyAdverseRandomWalk(gym.Wrapper):
 @pytest.mark.slow
 def test_a_strongly_adverse_term_is_ruled_out_and_pi_o_still_reaches_the_goal():
     # Under the paper's transfer alone pi_o wanders here (return -1.0 at 500 and 1500 steps): it does not
-    # follow its best auxiliary policy (docs/mrf.md, "Transfer"). The guide and the schedule make it do so.
+    # follow its best auxiliary policy (docs/mrf.md, "Transfer"). MRF's default does.
     model = MRF(
         "MlpPolicy",
         StronglyAdverseRandomWalk(gym.make("RandomWalk-v0")),
         reg_coef=1.0,
-        transfer="guided",
-        behaviour="scheduled",
         learning_rate=1e-3,
         learning_starts=50,
         batch_size=64,
@@ -132,7 +130,9 @@ def test_a_strongly_adverse_term_is_ruled_out_and_pi_o_still_reaches_the_goal():
     report = {row.name: row for row in model.shaping_report(Monitor(gym.make("RandomWalk-v0")), n_eval_episodes=3).rows}
     assert report["away"].verdict == "adverse"
     assert report["approach"].verdict == "helpful"
-    assert report["away"].mean_lambda < report["approach"].mean_lambda
+    # Ruled out by the critic: Q_o never preferred its actions, so it never guided pi_o. (Under the default lambda is
+    # a diagnostic, stepped once per diagnostic_interval updates: 5 times in this run, so its values say little.)
+    assert report["away"].preferred == 0.0 and report["away"].guide_share == 0.0
     returns, _ = evaluate_policy(model, Monitor(gym.make("RandomWalk-v0")), n_eval_episodes=3, deterministic=True)
     assert returns > 90  # the goal, 3 steps right of the start
 

@@ -730,18 +730,21 @@ def test_the_shaping_report_of_sac_has_no_rows(capsys):
 
 @pytest.mark.slow
 def test_random_walks_report_calls_away_adverse_and_approach_helpful_on_most_seeds():
+    # MRF's default with the zoo entry's settings. With [32] nets in place of the entry's [64, 64], Q_away's
+    # advantages agreed in sign with Q_o's on seeds 0 and 1 (similarity +1), and away read helpful.
     verdicts = []
     for seed in range(5):
         model = MRF(
             "MlpPolicy",
             "RandomWalk-v0",
-            transfer="guided",
-            behaviour="scheduled",
             learning_rate=1e-3,
             reg_coef=10.0,
             target_entropy=0.15,
+            learning_starts=200,
+            buffer_size=10_000,
+            batch_size=64,
+            policy_kwargs=dict(net_arch=[64, 64]),
             seed=seed,
-            **{**TINY, "learning_starts": 200, "buffer_size": 10_000, "batch_size": 64},
         ).learn(3_000)
         verdicts.append({row.name: row.verdict for row in model.shaping_report().rows})
     assert sum(v["away"] == "adverse" for v in verdicts) >= 4, verdicts
