@@ -131,7 +131,7 @@ def test_a_strongly_adverse_term_is_ruled_out_and_pi_o_still_reaches_the_goal():
     assert report["away"].verdict == "adverse"
     assert report["approach"].verdict == "helpful"
     # Ruled out by the critic: Q_o never preferred its actions, so it never guided pi_o. (Under the default lambda is
-    # a diagnostic, stepped once per diagnostic_interval updates: 5 times in this run, so its values say little.)
+    # a diagnostic, stepped once per diagnostic_interval updates: 6 times in this run, so its values say little.)
     assert report["away"].preferred == 0.0 and report["away"].guide_share == 0.0
     returns, _ = evaluate_policy(model, Monitor(gym.make("RandomWalk-v0")), n_eval_episodes=3, deterministic=True)
     assert returns > 90  # the goal, 3 steps right of the start
