@@ -234,8 +234,9 @@ class MRF(OffPolicyAlgorithm):
         ``docs/mrf.md``, "Transfer")
     :param guide_eval_episodes: deterministic episodes per policy and evaluation
     :param guide_eval_env: the env of those evaluations, whose reward is ``r_o``; None: a fresh copy of the
-        training env's registered env (not saved with the model). An env built by hand is not registered: pass
-        one here, or ``guide_eval_freq=0``
+        training env's registered env (not saved with the model). An env built by hand is not registered, nor are
+        ``SubprocVecEnv``'s sub-envs in this process: pass one here. Otherwise an explicit ``guide_eval_freq`` raises
+        at ``learn()``, and the default turns the evaluated guide off with a warning
     :param behaviour: which policies act in the env during training (None: by ``transfer``): ``"target"``,
         ``pi_o`` alone (the paper), or ``"scheduled"``, segments acted by an auxiliary policy chosen by ``Q_o``'s
         rating (beyond the paper). ``predict`` always acts with ``pi_o``
