@@ -45,7 +45,7 @@ HungryThirsty-v0:
   n_timesteps: !!float 2e5
   policy: 'MlpPolicy'
   # A sixth term, count-based novelty beta / sqrt(N(s')): no method ate in 200k steps without an exploration bonus.
-  # With it, MRF's default ate from about 154k steps on (1 seed, docs/results.md)
+  # With it, MRF's default ate on 2 of 3 seeds, from 154-180k steps on (docs/results.md)
   env_wrapper: [{sb3_mrf.shaping_sets.CountNoveltyShaping: {beta: 1.0}}]
   callback: sb3_mrf.LambdaLoggerCallback
   learning_rate: !!float 3e-4
