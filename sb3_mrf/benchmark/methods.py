@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from sb3_mrf.mrf.transfer import TRANSFER_DEFAULTS
 from sb3_mrf.zoo import config_path
 
 
@@ -64,14 +65,7 @@ HUNGRY_THIRSTY_LISTS = {"mrf_5": {"distance_shaping": False}}
 # and pi_o is pulled towards an auxiliary whose return beats its own.
 # Each method spells out every transfer option, whatever MRF's defaults are (the recommended set since it became the
 # default; an auxiliary acts to its episode's end by default, and the methods that ran before that set 100 steps).
-PAPER_FORM = {
-    "transfer": "paper",
-    "behaviour": "target",
-    "target_objective": "bound",
-    "episode_return_bound": False,
-    "guide_eval_freq": 0,
-    "target_bootstrap": "own",
-}
+PAPER_FORM = {"transfer": "paper", **TRANSFER_DEFAULTS["paper"], "target_bootstrap": "own"}
 SHORT_SEGMENTS = {"behaviour_kwargs": {"auxiliary_segment_length": 100}}
 HELD_SEGMENTS = {"behaviour_kwargs": {"auxiliary_segment_length": 1000}}
 TRANSFER_METHODS: dict[str, dict[str, Any]] = {
@@ -118,10 +112,7 @@ TRANSFER_METHODS: dict[str, dict[str, Any]] = {
     # MRF's defaults
     "mrf_transfer_eval": {
         "transfer": "guided",
-        "behaviour": "scheduled",
-        "target_objective": "sac",
-        "episode_return_bound": True,
-        "guide_eval_freq": 1000,
+        **TRANSFER_DEFAULTS["guided"],
         "target_bootstrap": "own",
         **HELD_SEGMENTS,
     },
