@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
-from hypothesis import assume, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from stable_baselines3.common.callbacks import BaseCallback
@@ -222,7 +222,9 @@ def test_evaluations_under_vec_normalize_read_normalised_observations():
     assert unnormalised != pytest.approx(expected["target"])
 
 
-@settings(max_examples=50, deadline=None)
+# The assume below (a unique best and worst auxiliary at every state) rejects most draws: CI once failed on
+# hypothesis's filter_too_much health check (8 kept, 50 rejected), not on an assertion.
+@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(
     modes=arrays(np.float32, (4, 3, 1), elements=st.floats(-0.875, 0.875, width=32)),
     best=st.floats(-0.9, 0.9),
