@@ -45,8 +45,12 @@ HungryThirsty-v0:
   n_timesteps: !!float 2e5
   policy: 'MlpPolicy'
   # A sixth term, count-based novelty beta / sqrt(N(s')): no method ate in 200k steps without an exploration bonus.
-  # With it, MRF's default ate on 2 of 3 seeds, from 154-180k steps on (docs/results.md)
   env_wrapper: [{sb3_mrf.shaping_sets.CountNoveltyShaping: {beta: 1.0}}]
+  # Segments of 20 steps, also for the auxiliaries: a meal needs one policy that drinks and, soon after, another
+  # that walks to the food and eats, and no shaping term rewards both. With auxiliaries acting to the episode's end
+  # (MRF's default) the first meal came after 154-180k steps on 2 of 3 seeds and never on the third; with these
+  # segments that third seed's pi_o ate from 30k steps on (docs/results.md)
+  behaviour_kwargs: {segment_length: 20, auxiliary_segment_length: 20}
   callback: sb3_mrf.LambdaLoggerCallback
   learning_rate: !!float 3e-4
   buffer_size: 200000

@@ -62,7 +62,7 @@ HUNGRY_THIRSTY_LISTS = {"mrf_5": {"distance_shaping": False}}
 # bound with auxiliaries that act to the episode's end once chosen (1000 steps: no benchmark episode is longer);
 # mrf_transfer_hold_sac is that with SAC's own loss on Q_o in Eq. 8's place, lambda a diagnostic only, and
 # mrf_transfer_eval that with the evaluated guide: every 1000 steps each policy is evaluated on r_o (2 episodes),
-# and pi_o is pulled towards an auxiliary whose return beats its own.
+# and pi_o is pulled towards an auxiliary whose return beats its own; its segments are the env entry's.
 # Each method spells out every transfer option, whatever MRF's defaults are (the recommended set since it became the
 # default; an auxiliary acts to its episode's end by default, and the methods that ran before that set 100 steps).
 PAPER_FORM = {"transfer": "paper", **TRANSFER_DEFAULTS["paper"], "target_bootstrap": "own"}
@@ -109,13 +109,9 @@ TRANSFER_METHODS: dict[str, dict[str, Any]] = {
         "target_objective": "sac",
         **HELD_SEGMENTS,
     },
-    # MRF's defaults
-    "mrf_transfer_eval": {
-        "transfer": "guided",
-        **TRANSFER_DEFAULTS["guided"],
-        "target_bootstrap": "own",
-        **HELD_SEGMENTS,
-    },
+    # MRF's defaults; its segments are the env entry's behaviour_kwargs (none but Hungry-Thirsty's sets any, and
+    # without them an auxiliary acts to its episode's end)
+    "mrf_transfer_eval": {"transfer": "guided", **TRANSFER_DEFAULTS["guided"], "target_bootstrap": "own"},
 }
 # SAC on r_o plus the novelty term of the env's mrf.yml entry, summed in: the exploration bonus without MRF, on the
 # envs whose entry adds one
