@@ -123,6 +123,12 @@ def test_methods_map_to_the_shipped_configs():
     default = make_run_spec("RandomWalk-v0", "mrf_transfer_eval", 0, "small", "out").hyperparams
     for name, value in TRANSFER_DEFAULTS["guided"].items():
         assert default[name] == value, name
+    # ...over the env entry's segments, which only Hungry-Thirsty's sets
+    assert "behaviour_kwargs" not in default
+    hungry_thirsty = make_run_spec("HungryThirsty-v0", "mrf_transfer_eval", 0, "small", "out")
+    assert "behaviour_kwargs" not in hungry_thirsty.hyperparams
+    segments = read_zoo_entry(hungry_thirsty.conf, "HungryThirsty-v0")["behaviour_kwargs"]
+    assert segments == {"segment_length": 20, "auxiliary_segment_length": 20}
     with pytest.raises(ValueError, match="no state potential"):
         make_run_spec("HungryThirsty-v0", "sac_pbrs", 0, "small", "out")
     with pytest.raises(ValueError, match="Discrete"):

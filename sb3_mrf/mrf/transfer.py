@@ -180,7 +180,8 @@ class BehaviourSchedule:
     :param auxiliary_segment_length: steps per segment that an auxiliary acts; None (default): to the episode's end.
         In a sparse task a goal needs one policy's steps in a row, and ``pi_o``'s segments still start every
         episode. On Mountain Car, with segments of 100 steps, one seed failed with both auxiliary policies at 93 on
-        ``r_o`` (``docs/mrf.md``, "Transfer")
+        ``r_o``. Where the task's reward needs two skills in turn, short segments compose them: on Hungry-Thirsty
+        (drink, then walk to the food and eat) 20 steps, for ``pi_o`` too (``docs/mrf.md``, "Transfer")
     :param initial_share: the auxiliaries' share at the start of training
     :param final_share: their share after annealing
     :param anneal_fraction: the fraction of training over which the share anneals
