@@ -47,9 +47,10 @@ HungryThirsty-v0:
   # A sixth term, count-based novelty beta / sqrt(N(s')): no method ate in 200k steps without an exploration bonus.
   env_wrapper: [{sb3_mrf.shaping_sets.CountNoveltyShaping: {beta: 1.0}}]
   # Segments of 20 steps, also for the auxiliaries: a meal needs one policy that drinks and, soon after, another
-  # that walks to the food and eats, and no shaping term rewards both. With auxiliaries acting to the episode's end
-  # (MRF's default) the first meal came after 154-180k steps on 2 of 3 seeds and never on the third; with these
-  # segments it came within 5.6-16.6k steps on 5/5 seeds, and pi_o ate from 40-60k on (docs/results.md)
+  # that walks to the food and eats, and no term's policy does both before a meal. With auxiliaries acting to the
+  # end of the episode (MRF's default) the first meal came after 154-180k steps on 2 of 3 seeds and never on the
+  # third; with these segments it came within 5.6-16.6k steps on 5/5 seeds, and pi_o ate from 40-60k on
+  # (docs/results.md)
   behaviour_kwargs: {segment_length: 20, auxiliary_segment_length: 20}
   callback: sb3_mrf.LambdaLoggerCallback
   learning_rate: !!float 3e-4
