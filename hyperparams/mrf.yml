@@ -73,7 +73,7 @@ HungryThirsty-v0:
 # Advantage fusion: the raw-Q fusion's lambda sat on the always-positive away where the car climbs (in the paper's
 # form, benchmark, 20k steps: pi_o solved 7/10 seeds with it, 2/10 with fusion 'q', on the paper's two terms, with
 # kl_coef 100; the paper's methods in the benchmark leave the novelty term out).
-MountainCarContinuousShaped-v0:
+MountainCarContinuousShaped-v1:
   env_wrapper: [{sb3_mrf.shaping_sets.CountNoveltyShaping: {beta: 1.0, bin_size: [0.1, 0.01]}}]
   n_timesteps: !!float 5e4
   policy: 'MlpPolicy'
@@ -135,7 +135,7 @@ Pendulum-v1:
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Shaping: speed (the swing's energy: its own policy reaches the goal) and approach (the distance trap).
-# As MountainCarContinuousShaped-v0 above, 2e4 steps. With MRF's default, 10 seeds: 90 or more on 10/10. In the
+# As MountainCarContinuousShaped-v1 above, 2e4 steps. With MRF's default, 10 seeds: 90 or more on 10/10. In the
 # paper's form (transfer: 'paper') pi_o did not follow the speed policy, which scored 93-98 while pi_o stayed at 0,
 # unless kl_coef was 100 (docs/mrf.md).
 MountainCarContinuous-v0:

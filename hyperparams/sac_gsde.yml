@@ -1,9 +1,9 @@
 # Reference: the RL Zoo's own tuned SAC with gSDE for MountainCarContinuous-v0 (rl_zoo3 2.9
 # hyperparams/sac.yml, copied unchanged), on r_o, the strongest single-reward reference on Mountain Car.
-# rl_zoo3 train --algo sac --env MountainCarContinuousShaped-v0 -conf hyperparams/sac_gsde.yml
-# MountainCarContinuousShaped-v0's r_o is gymnasium's reward unchanged, so the entry is the same for both ids.
+# rl_zoo3 train --algo sac --env MountainCarContinuousShaped-v1 -conf hyperparams/sac_gsde.yml
+# MountainCarContinuousShaped-v1's r_o is gymnasium's reward unchanged, so the entry is the same for both ids.
 
-MountainCarContinuousShaped-v0:
+MountainCarContinuousShaped-v1:
   n_timesteps: !!float 50000
   policy: 'MlpPolicy'
   learning_rate: !!float 3e-4

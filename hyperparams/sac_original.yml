@@ -6,7 +6,7 @@
 
 # ---------------------------------------------------------------- envs shipped with sb3-mrf
 
-MountainCarContinuousShaped-v0:
+MountainCarContinuousShaped-v1:
   n_timesteps: !!float 5e4
   policy: 'MlpPolicy'
   learning_rate: !!float 3e-4

@@ -8,7 +8,7 @@
 # ---------------------------------------------------------------- envs shipped with sb3-mrf
 
 # Phi = -|x_goal - x|, the approach term as a potential
-MountainCarContinuousShaped-v0:
+MountainCarContinuousShaped-v1:
   env_wrapper:
     - sb3_mrf.shaping_sets.PotentialShaping:
         potential: sb3_mrf.shaping_sets.mountain_car_potential

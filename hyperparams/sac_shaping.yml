@@ -7,7 +7,7 @@
 # ---------------------------------------------------------------- envs shipped with sb3-mrf
 
 # The env's own shaping rewards, summed into the reward
-MountainCarContinuousShaped-v0:
+MountainCarContinuousShaped-v1:
   env_wrapper: sb3_mrf.wrappers.SummedShapingWrapper
   n_timesteps: !!float 5e4
   policy: 'MlpPolicy'

@@ -5,9 +5,9 @@
 # zoo's, not this project's (the sac_*.yml share mrf.yml's settings instead). The discrete shipped envs
 # (RandomWalk-v0, HungryThirsty-v0) have no entry: TQC has no discrete-action version.
 
-# The zoo's MountainCarContinuous-v0 entry (gSDE). MountainCarContinuousShaped-v0's r_o is gymnasium's reward
+# The zoo's MountainCarContinuous-v0 entry (gSDE). MountainCarContinuousShaped-v1's r_o is gymnasium's reward
 # unchanged, so the entry is the same for both ids.
-MountainCarContinuousShaped-v0: &mountain-car
+MountainCarContinuousShaped-v1: &mountain-car
   n_timesteps: !!float 50000
   policy: 'MlpPolicy'
   learning_rate: !!float 3e-4

@@ -79,7 +79,7 @@ class MountainCarContinuousShaping(ShapingRewardWrapper):
 
 
 def mountain_car_potential(obs: np.ndarray) -> float:
-    """``Phi = -|0.45 - x|``, minus the distance to the goal (also fits ``MountainCarContinuousShaped-v0``)."""
+    """``Phi = -|0.45 - x|``, minus the distance to the goal (also fits ``MountainCarContinuousShaped-v1``)."""
     return -abs(_CAR_GOAL - float(obs[0]))
 
 

@@ -109,7 +109,7 @@ def test_methods_map_to_the_shipped_configs():
         "sb3_mrf.wrappers.SummedShapingWrapper",
         "sb3_mrf.wrappers.EmptyShapingWrapper",
     ]
-    box_sac = make_run_spec("MountainCarContinuousShaped-v0", "sac_pbrs", 0, "small", "out")
+    box_sac = make_run_spec("MountainCarContinuousShaped-v1", "sac_pbrs", 0, "small", "out")
     assert (box_sac.algo, os.path.basename(box_sac.conf)) == ("sac", "sac_potential.yml")
     assert make_run_spec("RandomWalk-v0", "mrf", 0, "small", "out").hyperparams["reg_coef"] == 0.0
     assert make_run_spec("RandomWalk-v0", "mrf_reg", 0, "small", "out").hyperparams["reg_coef"] == 10.0
@@ -145,7 +145,7 @@ def test_methods_map_to_the_shipped_configs():
 
 # The zoo's tuned TQC entry that each Box env's tqc_original.yml entry copies: the task under the env's r_o
 TQC_ZOO_ENTRIES = {
-    "MountainCarContinuousShaped-v0": "MountainCarContinuous-v0",
+    "MountainCarContinuousShaped-v1": "MountainCarContinuous-v0",
     "MountainCarContinuous-v0": "MountainCarContinuous-v0",
     "LunarLanderContinuousSparse-v3": "LunarLanderContinuous-v3",
     "HopperShaped-v5": "Hopper-v4",
@@ -427,7 +427,7 @@ def test_each_transfer_method_is_a_valid_mrf_configuration(method):
         assert getattr(model, key) == value, (method, key)
 
 
-@pytest.mark.parametrize("env_id", ["MountainCarContinuousShaped-v0", "HungryThirsty-v0"])
+@pytest.mark.parametrize("env_id", ["MountainCarContinuousShaped-v1", "HungryThirsty-v0"])
 def test_sac_novelty_learns_r_o_plus_the_entrys_novelty_alone(env_id):
     from rl_zoo3.utils import get_wrapper_class
 
@@ -466,7 +466,7 @@ def test_hoppers_two_critic_ablation_is_the_recommended_set_with_the_entrys_net_
 
 @pytest.mark.parametrize(
     "env_id, paper_methods",
-    [("HungryThirsty-v0", ("mrf", "mrf_reg_adv", "mrf_5")), ("MountainCarContinuousShaped-v0", MRF_METHODS)],
+    [("HungryThirsty-v0", ("mrf", "mrf_reg_adv", "mrf_5")), ("MountainCarContinuousShaped-v1", MRF_METHODS)],
 )
 def test_the_papers_methods_run_the_papers_list_and_transfer_methods_add_novelty(env_id, paper_methods):
     spec = make_run_spec(env_id, "mrf_transfer_eval", 0, "small", "out")

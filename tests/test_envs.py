@@ -13,7 +13,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import sb3_mrf.envs
 from sb3_mrf.envs.hungry_thirsty import DOWN, DRINK, EAT, LEFT, RIGHT, UP, HungryThirstyEnv
 from sb3_mrf.envs.random_walk import RandomWalkEnv
-from sb3_mrf.wrappers import SHAPING_INFO_KEY, SHAPING_NAMES_ATTR
+from sb3_mrf.wrappers import SHAPING_INFO_KEY, SHAPING_NAMES_ATTR, SummedShapingWrapper
 
 
 def _requires(module: str):
@@ -23,14 +23,14 @@ def _requires(module: str):
 EXPECTED_NAMES = {
     "RandomWalk-v0": ("approach", "leave_left", "away"),
     "HungryThirsty-v0": ("consume", "count_norm", "singh_optimal", "food_distance", "water_distance"),
-    "MountainCarContinuousShaped-v0": ("approach", "away"),
+    "MountainCarContinuousShaped-v1": ("approach", "away"),
     "LunarLanderContinuousSparse-v3": ("position", "velocity", "angle", "leg_contact"),
     "HopperShaped-v5": ("forward", "healthy", "ctrl"),
 }
 ENV_IDS = [
     "RandomWalk-v0",
     "HungryThirsty-v0",
-    "MountainCarContinuousShaped-v0",
+    "MountainCarContinuousShaped-v1",
     pytest.param("LunarLanderContinuousSparse-v3", marks=_requires("Box2D")),
     pytest.param("HopperShaped-v5", marks=_requires("mujoco")),
 ]
@@ -260,7 +260,7 @@ def test_hungry_thirsty_never_terminates_and_truncates_at_200():
 
 
 def test_mountain_car_keeps_gymnasium_reward_and_adds_distances():
-    env = gym.make("MountainCarContinuousShaped-v0")
+    env = gym.make("MountainCarContinuousShaped-v1")
     reference = gym.make("MountainCarContinuous-v0")
     for e in (env, reference):
         e.reset(seed=5)
@@ -271,17 +271,29 @@ def test_mountain_car_keeps_gymnasium_reward_and_adds_distances():
         ref_obs, ref_reward, *_ = reference.step(action)
         np.testing.assert_array_equal(obs, ref_obs)
         assert reward == pytest.approx(ref_reward) and reward == pytest.approx(-0.1 * action[0] ** 2)
-        np.testing.assert_allclose(info[SHAPING_INFO_KEY], [-abs(0.45 - obs[0]), obs[0] + 1.2], rtol=1e-6)
+        np.testing.assert_allclose(info[SHAPING_INFO_KEY], [-abs(0.45 - obs[0]), abs(0.45 - obs[0])], rtol=1e-6)
 
 
 def test_mountain_car_goal_pays_100_minus_energy():
-    env = gym.make("MountainCarContinuousShaped-v0")
+    env = gym.make("MountainCarContinuousShaped-v1")
     env.reset(seed=0)
     env.unwrapped.state = np.array([0.44, 0.07], dtype=np.float32)
     obs, reward, terminated, _, info = env.step(np.array([1.0], dtype=np.float32))
     assert terminated and obs[0] == pytest.approx(0.51)  # the speed is capped at 0.07
     assert reward == pytest.approx(99.9)
-    np.testing.assert_allclose(info[SHAPING_INFO_KEY], [-0.06, 1.71], rtol=1e-5)
+    np.testing.assert_allclose(info[SHAPING_INFO_KEY], [-0.06, 0.06], rtol=1e-5)
+
+
+def test_mountain_cars_summed_shaping_is_r_o_exactly():
+    # approach + away = 0 (Eq. 10's r1 + r3): the summed-shaping baseline learns from r_o alone on this env
+    summed = SummedShapingWrapper(gym.make("MountainCarContinuousShaped-v1"))
+    reference = gym.make("MountainCarContinuous-v0")
+    for e in (summed, reference):
+        e.reset(seed=3)
+    summed.action_space.seed(3)
+    for _ in range(200):
+        action = summed.action_space.sample()
+        assert summed.step(action)[1] == reference.step(action)[1]
 
 
 # --- Lunar Lander (Sec. 4.3) ---

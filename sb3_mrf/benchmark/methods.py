@@ -174,7 +174,7 @@ ENVS: dict[str, EnvSetup] = {
     # approach shaping of sb3_mrf.shaping_sets (the speed term's own policy reaches the goal without exploration
     # noise; the paper's approach and away do not): one setup.
     # mrf.yml's entry of the paper's task adds a novelty term, as Hungry-Thirsty's does
-    "MountainCarContinuousShaped-v0": replace(
+    "MountainCarContinuousShaped-v1": replace(
         MOUNTAIN_CAR,
         methods=(*MOUNTAIN_CAR.methods, NOVELTY_METHOD),
         paper_form_hyperparams={**MOUNTAIN_CAR.paper_form_hyperparams, "env_wrapper": None},

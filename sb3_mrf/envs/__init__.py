@@ -16,7 +16,7 @@ _ENVS = {
     # Sec. 4.2: "The maximal episode length is set as 200"
     "HungryThirsty-v0": ("sb3_mrf.envs.hungry_thirsty:HungryThirstyEnv", 200),
     # Sec. 4.3, with the time limits of the gymnasium envs they are built on
-    "MountainCarContinuousShaped-v0": ("sb3_mrf.envs.mountain_car:make_mountain_car_shaped", 999),
+    "MountainCarContinuousShaped-v1": ("sb3_mrf.envs.mountain_car:make_mountain_car_shaped", 999),
     "LunarLanderContinuousSparse-v3": ("sb3_mrf.envs.lunar_lander:make_lunar_lander_sparse", 1000),
     "HopperShaped-v5": ("sb3_mrf.envs.hopper:make_hopper_shaped", 1000),
 }

@@ -21,12 +21,14 @@ class MountainCarShaping(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndar
     "the form of these rewards are likely to the form we mentioned in section 4.1"), with ``x'`` the car's
     position after the step:
 
-    - ``approach``: ``-|x_goal - x'|``, with ``x_goal = 0.45``; helpful;
-    - ``away``: ``|x' - x_left|``, with ``x_left = -1.2`` the left end of the track; the paper's "away"
-      reward (its Appendix C; it reports that this component's own policy converges to about -20).
+    - ``approach``: ``-|x_goal - x'|``, with ``x_goal = 0.45``; Eq. 10's ``r1``, helpful;
+    - ``away``: ``|x_goal - x'|``; Eq. 10's ``r3 = |S_G - s|``, "the interference term", adverse: its policy stays
+      as far from the goal as it can (the paper reports that this component's own return converges to about -20).
 
-    ``away`` is Eq. 10's ``r2 = |S_L - s|``, Mountain Car's left end playing ``S_L``. Distances are in the
-    track's units (the track spans 1.8), unscaled.
+    ``approach + away = 0``: summed into ``r_o`` the two cancel, so ``sac_rs`` learns from ``r_o`` alone here.
+    Eq. 10's ``r2 = |S_L - s|`` is not shipped: the paper counts it among the terms that "encourage the agent
+    approaching the goal state", and as ``MountainCarContinuousShaped-v0``'s ``away`` (``|x' - x_left|``) the shaping
+    report called it helpful on 9 of 10 seeds. Distances are in the track's units (the track spans 1.8), unscaled.
 
     :param env: A ``Continuous_MountainCarEnv``, unwrapped or not
     """
@@ -37,14 +39,15 @@ class MountainCarShaping(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndar
         obs, reward, terminated, truncated, info = self.env.step(action)
         car = self.env.unwrapped
         position = float(car.state[0])
-        shaping = [-abs(car.goal_position - position), abs(position - car.min_position)]
+        distance_to_goal = abs(car.goal_position - position)
+        shaping = [-distance_to_goal, distance_to_goal]
         info[SHAPING_INFO_KEY] = np.array(shaping, dtype=np.float32)
         return obs, float(reward), terminated, truncated, info
 
 
 def make_mountain_car_shaped(**kwargs: Any) -> MountainCarShaping:
     """
-    Entry point of ``MountainCarContinuousShaped-v0``; ``gym.make`` adds the 999-step time limit.
+    Entry point of ``MountainCarContinuousShaped-v1``; ``gym.make`` adds the 999-step time limit.
 
     :param kwargs: Passed to ``Continuous_MountainCarEnv`` (``render_mode``, ``goal_velocity``)
     """
