@@ -138,7 +138,7 @@ class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
     ``r_o``, and seeds it with the model's seed, as the zoo seeds its own eval env. Saved arrays:
     ``train_timesteps``, ``lambda`` ``[T, n_aux]``, ``similarity`` ``[T, n_aux]``, ``eval_timesteps``,
     ``eval_returns`` ``[E, n_components]``, the names, and the final shaping report's columns as
-    ``report_<column>`` ``[n_aux]`` (``MRF.shaping_report``).
+    ``report_<column>`` ``[n_aux]`` with ``report_target_return``, ``pi_o``'s (``MRF.shaping_report``).
 
     :param log_path: the npz file to write at the end of training
     :param record_freq: record lambda and similarity every ``record_freq`` steps
@@ -183,9 +183,9 @@ class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
         self._saved = True
         self.evaluate_components()
         n_aux, n_rows = len(self.model.auxiliary_names), len(self._train_rows)
-        report_rows = self.model.shaping_report().rows
+        shaping_report = self.model.shaping_report()
         report = {
-            f"report_{name}": np.array([getattr(row, name) for row in report_rows])
+            f"report_{name}": np.array([getattr(row, name) for row in shaping_report.rows])
             for name in (report_field.name for report_field in fields(ShapingTermReport))
             if name != "name"
         }
@@ -199,6 +199,7 @@ class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
             eval_timesteps=np.array([row[0] for row in self._eval_rows], dtype=np.int64),
             eval_returns=np.array([row[1] for row in self._eval_rows], dtype=np.float64),
             component_names=np.array(self.model.component_names, dtype=str),
+            report_target_return=np.float64(shaping_report.target_return),
             **report,
         )
         super()._on_training_end()

@@ -1,5 +1,6 @@
 """The benchmark harness: aggregation, resume, method configs, evaluation on r_o, and one tiny end-to-end run."""
 
+import csv
 import os
 import shutil
 import subprocess
@@ -14,7 +15,16 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_mrf import MRF
-from sb3_mrf.benchmark.aggregation import collect, group_runs, read_archive, summarise, write_raw
+from sb3_mrf.benchmark.aggregation import (
+    REPORT_COLUMNS,
+    collect,
+    group_runs,
+    read_archive,
+    report_rows,
+    summarise,
+    verdict_counts,
+    write_raw,
+)
 from sb3_mrf.benchmark.methods import (
     ENVS,
     MRF_METHODS,
@@ -236,6 +246,21 @@ def test_tiny_random_walk_benchmark_writes_the_table_and_the_figures(tiny_random
     assert "RandomWalk-v0/mrf_reg/lambda" in np.load(os.path.join(out, "raw.npz")).files
 
 
+def test_the_tiny_benchmark_tabulates_each_mrf_runs_shaping_report(tiny_random_walk):
+    with open(os.path.join(tiny_random_walk, "report.csv")) as f:
+        report = list(csv.DictReader(f))
+    assert [row["term"] for row in report] == ["approach", "leave_left", "away"]  # DQN has no report
+    diagnostics = np.load(
+        os.path.join(tiny_random_walk, "runs", "RandomWalk-v0", "mrf_reg", "seed0", "diagnostics.npz")
+    )
+    assert [row["verdict"] for row in report] == list(diagnostics["report_verdict"])
+    assert float(report[0]["target_return"]) == pytest.approx(float(diagnostics["report_target_return"]))
+    counts = Path(tiny_random_walk, "verdicts.md").read_text().splitlines()
+    assert counts[0] == "| env | method | term | seeds | helpful | unused | adverse |"
+    cells = [[int(cell) for cell in line.strip("| ").split(" | ")[3:]] for line in counts[2:]]
+    assert len(cells) == 3 and all(seeds == 1 and sum(verdicts) == 1 for seeds, *verdicts in cells)
+
+
 def test_ray_tasks_give_the_runs_of_the_local_processes(tiny_random_walk, tmp_path):
     """The tiny benchmark on a local Ray of 2 CPUs: the same files, curves and diagnostics as the local processes."""
     pytest.importorskip("ray")
@@ -290,6 +315,9 @@ def _mrf_record(seed: int) -> RunRecord:
         "eval_returns": rng.normal(size=(2, 3)),
         "auxiliary_names": np.array(["approach", "away"]),
         "component_names": np.array(["approach", "away", "target"]),
+        **{f"report_{column}": rng.normal(size=2) for column in REPORT_COLUMNS if column != "verdict"},
+        "report_verdict": np.array(["helpful", "adverse"]),
+        "report_target_return": np.float64(rng.normal()),
     }
     return RunRecord(np.array([100, 200]), rng.normal(size=2), diagnostics, dense_final=float(seed))
 
@@ -308,6 +336,25 @@ def test_the_raw_archive_gives_back_every_run_it_was_written_from(tmp_path):
         for name, value in (run.diagnostics or {}).items():
             np.testing.assert_array_equal(archive[key].diagnostics[name], value)
     assert read_archive(str(tmp_path / "absent")) == {}
+
+
+def test_verdicts_are_counted_per_term_over_the_seeds_reports():
+    runs = {("RandomWalk-v0", "mrf_reg", seed): _mrf_record(seed) for seed in (0, 3)}
+    runs[("RandomWalk-v0", "mrf_reg", 3)].diagnostics["report_verdict"] = np.array(["unused", "adverse"])
+    runs[("RandomWalk-v0", "dqn", 1)] = RunRecord(np.array([100, 200]), np.array([-1.0, 99.8]))
+    report = report_rows(runs)
+    assert [(row["seed"], row["term"], row["verdict"]) for row in report] == [
+        (0, "approach", "helpful"),
+        (0, "away", "adverse"),
+        (3, "approach", "unused"),
+        (3, "away", "adverse"),
+    ]
+    assert [
+        (row["term"], row["seeds"], row["helpful"], row["unused"], row["adverse"]) for row in verdict_counts(report)
+    ] == [
+        ("approach", 2, 1, 1, 0),
+        ("away", 2, 0, 0, 2),
+    ]
 
 
 def test_grouped_runs_are_in_seed_order_and_cut_to_the_shortest():

@@ -1,13 +1,16 @@
 """The benchmark's tables, archive and figures from the finished runs of an ``--out`` folder.
 
 ``aggregate`` writes ``summary.md``/``summary.csv`` (final and area-under-curve IQM with 95% stratified-bootstrap
-CIs from ``rliable``, and the fraction of solved seeds), ``lambda.md``/``lambda.csv``, the ``raw.npz`` archive
+CIs from ``rliable``, and the fraction of solved seeds), ``lambda.md``/``lambda.csv``, ``report.csv`` and
+``verdicts.md`` (each MRF run's final shaping report, and its verdicts counted over seeds), the ``raw.npz`` archive
 and the figures of ``sb3_mrf.benchmark.plots``.
 """
 
 import csv
 import os
+from collections import Counter
 from collections.abc import Sequence
+from dataclasses import fields as dataclass_fields
 from typing import Any
 
 import numpy as np
@@ -22,6 +25,14 @@ from sb3_mrf.benchmark.records import (
     iqm_with_ci,
     solve_fraction,
 )
+from sb3_mrf.mrf.report import ShapingTermReport
+
+# The final shaping report in diagnostics.npz (BenchmarkDiagnosticsCallback): one value per auxiliary component
+# for each column, and pi_o's own return
+REPORT_COLUMNS = tuple(field.name for field in dataclass_fields(ShapingTermReport) if field.name != "name")
+REPORT_TARGET = "report_target_return"
+REPORT_KEYS = (*(f"report_{column}" for column in REPORT_COLUMNS), REPORT_TARGET)
+VERDICTS = ("helpful", "unused", "adverse")
 
 
 def load_curve(spec: RunSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -149,16 +160,44 @@ def lambda_rows(results: dict[tuple[str, str], MethodResult], small: float = 0.1
     return rows
 
 
+def report_rows(runs: dict[RunKey, RunRecord]) -> list[dict[str, Any]]:
+    """One row per MRF run and auxiliary component: the run's final shaping report, beside ``pi_o``'s return."""
+    rows = []
+    for (env_id, method, seed), run in sorted(runs.items()):
+        diagnostics = run.diagnostics or {}
+        if "report_verdict" not in diagnostics:  # not MRF, or recorded before runs kept their report
+            continue
+        target_return = float(diagnostics.get(REPORT_TARGET, np.nan))  # NaN: recorded before it was kept
+        for i, term in enumerate(diagnostics["auxiliary_names"]):
+            columns = {column: diagnostics[f"report_{column}"][i].item() for column in REPORT_COLUMNS}
+            rows.append({"env": env_id, "method": method, "seed": seed, "term": str(term), **columns})
+            rows[-1]["target_return"] = target_return
+    return rows
+
+
+def verdict_counts(report: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per env, method and term: how many seeds' reports gave each verdict, in the report's row order."""
+    counts: dict[tuple[str, str, str], Counter] = {}
+    for row in report:
+        counts.setdefault((row["env"], row["method"], row["term"]), Counter())[row["verdict"]] += 1
+    return [
+        {"env": env_id, "method": method, "term": term, "seeds": sum(count.values()), **{v: count[v] for v in VERDICTS}}
+        for (env_id, method, term), count in counts.items()
+    ]
+
+
 def _fmt(value: Any) -> str:
     if isinstance(value, float):
         return "n/a" if np.isnan(value) else f"{value:.2f}"
     return "n/a" if value is None else str(value)
 
 
-def write_tables(rows: list[dict[str, Any]], lambdas: list[dict[str, Any]], out: str) -> None:
-    """``summary.csv``/``summary.md`` and ``lambda.csv``/``lambda.md`` in ``out``."""
+def write_tables(
+    rows: list[dict[str, Any]], lambdas: list[dict[str, Any]], out: str, report: Sequence[dict[str, Any]] = ()
+) -> None:
+    """``summary.csv``/``summary.md``, ``lambda.csv``/``lambda.md``, ``report.csv`` and ``verdicts.md`` in ``out``."""
     os.makedirs(out, exist_ok=True)
-    for name, table in (("summary", rows), ("lambda", lambdas)):
+    for name, table in (("summary", rows), ("lambda", lambdas), ("report", report)):
         if not table:
             continue
         columns = list(table[0])
@@ -190,11 +229,13 @@ def write_tables(rows: list[dict[str, Any]], lambdas: list[dict[str, Any]], out:
         ]
     with open(os.path.join(out, "summary.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
-    if lambdas:
-        columns = list(lambdas[0])
+    for name, table in (("lambda", lambdas), ("verdicts", verdict_counts(list(report)))):
+        if not table:
+            continue
+        columns = list(table[0])
         lines = ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
-        lines += ["| " + " | ".join(_fmt(row[c]) for c in columns) + " |" for row in lambdas]
-        with open(os.path.join(out, "lambda.md"), "w") as f:
+        lines += ["| " + " | ".join(_fmt(row[c]) for c in columns) + " |" for row in table]
+        with open(os.path.join(out, f"{name}.md"), "w") as f:
             f.write("\n".join(lines) + "\n")
 
 
@@ -233,6 +274,8 @@ def write_raw(results: dict[tuple[str, str], MethodResult], out: str) -> None:
                 arrays[prefix + x_key] = runs[0][x_key][:length]
             for key in DIAGNOSTIC_NAMES:
                 arrays[prefix + key] = runs[0][key]
+            for key in (key for key in REPORT_KEYS if all(key in d for d in runs)):
+                arrays[prefix + key] = np.stack([d[key] for d in runs])
     np.savez_compressed(os.path.join(out, "raw.npz"), **arrays)
 
 
@@ -261,6 +304,7 @@ def read_archive(out: str) -> dict[RunKey, RunRecord]:
                     diagnostics = {key: fields[key.rstrip("_")][i] for key, _ in DIAGNOSTIC_SERIES}
                     diagnostics |= {key: fields[key] for _, key in DIAGNOSTIC_SERIES}
                     diagnostics |= {key: fields[key] for key in DIAGNOSTIC_NAMES}
+                    diagnostics |= {key: fields[key][i] for key in REPORT_KEYS if key in fields}
                 dense_final = None if dense is None or np.isnan(dense[i]) else float(dense[i])
                 runs[(env_id, method, int(seed))] = RunRecord(
                     fields["timesteps"], fields["curves"][i], diagnostics, dense_final
@@ -279,7 +323,7 @@ def aggregate(specs: Sequence[RunSpec], out: str) -> tuple[list[dict[str, Any]],
     runs = collect(specs, archive)
     results = group_runs(runs)
     rows, lambdas = summarise(results), lambda_rows(results)
-    write_tables(rows, lambdas, out)
+    write_tables(rows, lambdas, out, report_rows(runs))
     write_raw(group_runs(archive | runs), out)
     plot_all(results, out)
     return rows, lambdas
