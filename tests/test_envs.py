@@ -261,10 +261,12 @@ def test_hungry_thirsty_never_terminates_and_truncates_at_200():
 
 def test_mountain_car_keeps_gymnasium_reward_and_adds_distances():
     env = gym.make("MountainCarContinuousShaped-v1")
+    # approach + away = 0 (Eq. 10's r1 + r3): summed shaping, the sac_rs baseline, learns from r_o exactly
+    summed = SummedShapingWrapper(gym.make("MountainCarContinuousShaped-v1"))
     reference = gym.make("MountainCarContinuous-v0")
-    for e in (env, reference):
+    for e in (env, summed, reference):
         e.reset(seed=5)
-        e.action_space.seed(5)
+    env.action_space.seed(5)
     for _ in range(50):
         action = env.action_space.sample()
         obs, reward, *_, info = env.step(action)
@@ -272,6 +274,7 @@ def test_mountain_car_keeps_gymnasium_reward_and_adds_distances():
         np.testing.assert_array_equal(obs, ref_obs)
         assert reward == pytest.approx(ref_reward) and reward == pytest.approx(-0.1 * action[0] ** 2)
         np.testing.assert_allclose(info[SHAPING_INFO_KEY], [-abs(0.45 - obs[0]), abs(0.45 - obs[0])], rtol=1e-6)
+        assert summed.step(action)[1] == ref_reward
 
 
 def test_mountain_car_goal_pays_100_minus_energy():
@@ -282,18 +285,6 @@ def test_mountain_car_goal_pays_100_minus_energy():
     assert terminated and obs[0] == pytest.approx(0.51)  # the speed is capped at 0.07
     assert reward == pytest.approx(99.9)
     np.testing.assert_allclose(info[SHAPING_INFO_KEY], [-0.06, 0.06], rtol=1e-5)
-
-
-def test_mountain_cars_summed_shaping_is_r_o_exactly():
-    # approach + away = 0 (Eq. 10's r1 + r3): the summed-shaping baseline learns from r_o alone on this env
-    summed = SummedShapingWrapper(gym.make("MountainCarContinuousShaped-v1"))
-    reference = gym.make("MountainCarContinuous-v0")
-    for e in (summed, reference):
-        e.reset(seed=3)
-    summed.action_space.seed(3)
-    for _ in range(200):
-        action = summed.action_space.sample()
-        assert summed.step(action)[1] == reference.step(action)[1]
 
 
 # --- Lunar Lander (Sec. 4.3) ---
