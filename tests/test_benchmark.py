@@ -253,7 +253,8 @@ def test_the_tiny_benchmark_tabulates_each_mrf_runs_shaping_report(tiny_random_w
     diagnostics = np.load(
         os.path.join(tiny_random_walk, "runs", "RandomWalk-v0", "mrf_reg", "seed0", "diagnostics.npz")
     )
-    assert [row["verdict"] for row in report] == list(diagnostics["report_verdict"])
+    assert [row["recorded_verdict"] for row in report] == list(diagnostics["report_verdict"])
+    assert [row["verdict"] for row in report] == list(diagnostics["report_verdict"])  # judged by the same rule
     assert float(report[0]["target_return"]) == pytest.approx(float(diagnostics["report_target_return"]))
     counts = Path(tiny_random_walk, "verdicts.md").read_text().splitlines()
     assert counts[0] == "| env | method | term | seeds | helpful | unused | adverse |"
@@ -340,6 +341,8 @@ def test_the_raw_archive_gives_back_every_run_it_was_written_from(tmp_path):
 
 def test_verdicts_are_counted_per_term_over_the_seeds_reports():
     runs = {("RandomWalk-v0", "mrf_reg", seed): _mrf_record(seed) for seed in (0, 3)}
+    for run in runs.values():
+        run.diagnostics["report_target_return"] = np.float64(np.nan)  # recorded before pi_o's return was kept
     runs[("RandomWalk-v0", "mrf_reg", 3)].diagnostics["report_verdict"] = np.array(["unused", "adverse"])
     runs[("RandomWalk-v0", "dqn", 1)] = RunRecord(np.array([100, 200]), np.array([-1.0, 99.8]))
     report = report_rows(runs)
@@ -355,6 +358,21 @@ def test_verdicts_are_counted_per_term_over_the_seeds_reports():
         ("approach", 2, 1, 1, 0),
         ("away", 2, 0, 0, 2),
     ]
+
+
+def test_the_report_table_judges_recorded_columns_by_the_current_rule():
+    record = _mrf_record(0)
+    columns = {"preferred": 0.0, "guide_share": 0.0, "similarity": -0.12, "acting_lead_t": -3.4, "evaluated_pulls": 0.0}
+    record.diagnostics |= {f"report_{name}": np.array([value, value]) for name, value in columns.items()}
+    record.diagnostics["report_return_on_r_o"] = np.array([93.3, -6.0])  # approach and away on Mountain Car
+    record.diagnostics["report_verdict"] = np.array(["unused", "unused"])  # the rule before the return clause
+    record.diagnostics["report_target_return"] = np.float64(97.0)
+    report = report_rows({("MountainCarContinuousShaped-v1", "mrf_transfer_eval", 0): record})
+    assert [(row["verdict"], row["recorded_verdict"]) for row in report] == [
+        ("unused", "unused"),
+        ("adverse", "unused"),
+    ]
+    assert [row["target_return"] for row in report] == [97.0, 97.0]
 
 
 def test_grouped_runs_are_in_seed_order_and_cut_to_the_shortest():

@@ -696,6 +696,19 @@ def test_a_term_whose_policy_scores_as_pi_o_does_is_not_called_adverse_for_its_s
     assert verdict(0.0, 0.0, -0.31, return_on_r_o=float("nan"), target_return=96.1) == "adverse"  # not evaluated
 
 
+def test_a_term_whose_policy_scores_far_below_pi_o_and_taught_nothing_is_adverse():
+    # Mountain Car's away, |x_goal - x'|, on seed 0 of the benchmark: its policy stays far from the goal
+    assert verdict(0.0, 0.0, -0.12, return_on_r_o=-5.97, target_return=97.0) == "adverse"
+    assert verdict(0.0, 0.0, -0.12, return_on_r_o=93.31, target_return=97.0) == "unused"  # approach there
+    assert verdict(0.0, 0.0, -0.12, return_on_r_o=50.0, target_return=97.0) == "unused"  # half of pi_o's: not far
+    assert verdict(0.0, 0.0, -0.12, return_on_r_o=-160.0, target_return=-100.0) == "adverse"  # a loss 60% larger
+    assert verdict(0.0, 0.0, -0.12, return_on_r_o=float("nan"), target_return=97.0) == "unused"  # not evaluated
+    # What a term taught, or a critic that agrees with Q_o's, outweighs its own policy's return
+    assert verdict(0.0, 1.0, -0.12, return_on_r_o=-66.8, target_return=97.0) == "helpful"  # a novelty term that guided
+    assert verdict(0.0, 0.0, 0.3, return_on_r_o=-5.97, target_return=97.0) == "helpful"
+    assert verdict(0.0, 0.0, -0.12, return_on_r_o=-5.97, target_return=97.0, acting_lead_t=2.0) == "helpful"
+
+
 def test_random_walks_shaping_report_calls_away_adverse_and_approach_helpful(capsys):
     from sb3_mrf import LambdaLoggerCallback
 

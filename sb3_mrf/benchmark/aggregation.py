@@ -25,7 +25,7 @@ from sb3_mrf.benchmark.records import (
     iqm_with_ci,
     solve_fraction,
 )
-from sb3_mrf.mrf.report import ShapingTermReport
+from sb3_mrf.mrf.report import ShapingTermReport, verdict
 
 # The final shaping report in diagnostics.npz (BenchmarkDiagnosticsCallback): one value per auxiliary component
 # for each column, and pi_o's own return
@@ -161,17 +161,37 @@ def lambda_rows(results: dict[tuple[str, str], MethodResult], small: float = 0.1
 
 
 def report_rows(runs: dict[RunKey, RunRecord]) -> list[dict[str, Any]]:
-    """One row per MRF run and auxiliary component: the run's final shaping report, beside ``pi_o``'s return."""
+    """
+    One row per MRF run and auxiliary component: the run's final shaping report, beside ``pi_o``'s return.
+
+    ``verdict`` is the library's current rule (``sb3_mrf.mrf.report.verdict``) applied to the recorded columns, and
+    ``recorded_verdict`` the one the run printed; they differ where the rule changed since. Runs recorded before
+    ``pi_o``'s return was kept cannot be re-judged and keep the recorded one.
+    """
     rows = []
     for (env_id, method, seed), run in sorted(runs.items()):
         diagnostics = run.diagnostics or {}
         if "report_verdict" not in diagnostics:  # not MRF, or recorded before runs kept their report
             continue
-        target_return = float(diagnostics.get(REPORT_TARGET, np.nan))  # NaN: recorded before it was kept
+        target_return = float(diagnostics.get(REPORT_TARGET, np.nan))
         for i, term in enumerate(diagnostics["auxiliary_names"]):
-            columns = {column: diagnostics[f"report_{column}"][i].item() for column in REPORT_COLUMNS}
-            rows.append({"env": env_id, "method": method, "seed": seed, "term": str(term), **columns})
-            rows[-1]["target_return"] = target_return
+            row = {column: diagnostics[f"report_{column}"][i].item() for column in REPORT_COLUMNS}
+            recorded = row.pop("verdict")
+            row["verdict"] = recorded
+            if not np.isnan(target_return):
+                row["verdict"] = verdict(
+                    row["preferred"],
+                    row["guide_share"],
+                    row["similarity"],
+                    return_on_r_o=row["return_on_r_o"],
+                    target_return=target_return,
+                    acting_lead_t=row["acting_lead_t"],
+                    evaluated_pulls=row["evaluated_pulls"],
+                )
+            rows.append(
+                {"env": env_id, "method": method, "seed": seed, "term": str(term), **row}
+                | {"recorded_verdict": recorded, "target_return": target_return}
+            )
     return rows
 
 

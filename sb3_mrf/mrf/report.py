@@ -24,6 +24,11 @@ if TYPE_CHECKING:
 # prefers a term, and a local disagreement of critics does not make a term whose policy also solves it adverse.
 ADVERSE_SIMILARITY = -0.2
 RETURN_TOLERANCE = 0.1
+# A term is also "adverse" when nothing marks it helpful (below) and its own policy scores on r_o less than pi_o's by
+# more than this fraction of |pi_o's return|. Eq. 6 trains that policy on r_o + f_i from pi_o's buffer: far below pi_o
+# on r_o, f_i moved its optimum off the task's. Mountain Car's away (|x_goal - x'|): -6 beside pi_o's 97, similarity
+# -0.12, which the gradient alone reads as unused.
+ADVERSE_RETURN_GAP = 0.5
 # A term is "helpful" when not adverse and Q_o prefers its action to pi_o's, or its policy guided pi_o, on at
 # least this share of states, or its policy was ahead of pi_o's at this share of the evaluated guide's evaluations
 # (so that it pulled pi_o), or when its critic's action gradient agrees with Q_o's: mean cosine at least
@@ -184,6 +189,8 @@ def verdict(
     taught = guided or acting_lead_t >= HELPFUL_LEAD_T  # False on a NaN lead
     if taught or similarity >= HELPFUL_SIMILARITY:
         return "helpful"
+    if return_on_r_o < target_return - ADVERSE_RETURN_GAP * abs(target_return):  # False on NaN
+        return "adverse"
     return "unused"
 
 
