@@ -64,15 +64,16 @@ HungryThirsty-v0:
   # a one-hot 6x6 grid needs no [256, 256]: with [64, 64] a 20k-step MRF_5 run took 214 s here, evaluations included
   policy_kwargs: "dict(net_arch=[64, 64])"
 
-# Sec. 4.3 Mountain Car, sparse +100 at the goal, 2 distance shaping terms (approach, away).
-# From the zoo's SAC MountainCarContinuous-v0 (gamma 0.9999, batched updates, fixed ent_coef 0.1), less gSDE.
-# Neither term's own policy swings up by itself, so it explores with the OU noise of the zoo's TD3/DDPG entries for
-# this task (sigma 0.5). A third term, count-based novelty on a (position, velocity) grid of 18 x 14 cells: neither
-# paper term rewards the swing, and the goal waited on the exploration noise. With MRF's default (the recommended
-# set), 10 seeds at 20k steps: pi_o solved 10/10 with the novelty term, 8/10 without (docs/results.md).
-# Advantage fusion: the raw-Q fusion's lambda sat on the always-positive away where the car climbs (in the paper's
-# form, benchmark, 20k steps: pi_o solved 7/10 seeds with it, 2/10 with fusion 'q', on the paper's two terms, with
-# kl_coef 100; the paper's methods in the benchmark leave the novelty term out).
+# Sec. 4.3 Mountain Car, sparse +100 at the goal, 2 distance shaping terms: approach and the adverse away (Eq. 10's
+# r1 and r3). From the zoo's SAC MountainCarContinuous-v0 (gamma 0.9999, batched updates, fixed ent_coef 0.1), less
+# gSDE. Neither term's own policy swings up by itself, so it explores with the OU noise of the zoo's TD3/DDPG entries
+# for this task (sigma 0.5). A third term, count-based novelty on a (position, velocity) grid of 18 x 14 cells:
+# neither paper term rewards the swing, and the goal waited on the exploration noise. With MRF's default (the
+# recommended set), 10 seeds at 20k steps: pi_o solved 10/10, and the report called away adverse on 10/10
+# (docs/results.md). On -v0, whose away was r2: 10/10 with the novelty term, 8/10 without.
+# Advantage fusion: on -v0 the raw-Q fusion's lambda sat on the always-positive away where the car climbs (in the
+# paper's form, benchmark, 20k steps: pi_o solved 7/10 seeds with it, 2/10 with fusion 'q', on the paper's two
+# terms, with kl_coef 100; the paper's methods in the benchmark leave the novelty term out).
 MountainCarContinuousShaped-v1:
   env_wrapper: [{sb3_mrf.shaping_sets.CountNoveltyShaping: {beta: 1.0, bin_size: [0.1, 0.01]}}]
   n_timesteps: !!float 5e4
