@@ -113,6 +113,8 @@ LunarLanderContinuousSparse-v3:
 # Sec. 4.3 Hopper, r_o unchanged, its reward terms (forward, healthy, ctrl) as 3 components.
 # The zoo's SAC Hopper defaults (learning_starts 10k, [256, 256]), with the paper's EDAC option:
 # 5 critics per component and EDAC's diversity term (An et al. 2021), against out-of-distribution actions.
+# With MRF's default at 10k steps, 3 seeds: final IQM 301.0 with the ensemble, 255.1 with SAC's 2 critics (below SAC
+# on r_o, 281.0), at about 2.9x the 2-critic run's wall time (docs/results.md, "What Hopper's ensemble buys").
 HopperShaped-v5:
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
