@@ -7,7 +7,6 @@ writes ``evaluations.npz``.
 
 import os
 from collections import deque
-from dataclasses import fields
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
@@ -15,7 +14,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_mrf.buffers import shaping_rewards_from_infos
-from sb3_mrf.mrf.report import ShapingTermReport, evaluate_components, monitored, registered_eval_env
+from sb3_mrf.mrf.report import REPORT_COLUMNS, evaluate_components, monitored, registered_eval_env
 from sb3_mrf.wrappers import SummedShapingWrapper
 
 
@@ -185,9 +184,7 @@ class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
         n_aux, n_rows = len(self.model.auxiliary_names), len(self._train_rows)
         shaping_report = self.model.shaping_report()
         report = {
-            f"report_{name}": np.array([getattr(row, name) for row in shaping_report.rows])
-            for name in (report_field.name for report_field in fields(ShapingTermReport))
-            if name != "name"
+            f"report_{name}": np.array([getattr(row, name) for row in shaping_report.rows]) for name in REPORT_COLUMNS
         }
         os.makedirs(os.path.dirname(self.log_path) or ".", exist_ok=True)
         np.savez(

@@ -16,7 +16,6 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_mrf import MRF
 from sb3_mrf.benchmark.aggregation import (
-    REPORT_COLUMNS,
     collect,
     group_runs,
     read_archive,
@@ -50,6 +49,7 @@ from sb3_mrf.benchmark.records import (
 )
 from sb3_mrf.benchmark.runner import git_head, main, relocated, run_all, run_one, write_versions
 from sb3_mrf.callbacks import BenchmarkDiagnosticsCallback, DenseReturnCallback
+from sb3_mrf.mrf.report import REPORT_COLUMNS
 from sb3_mrf.mrf.transfer import TRANSFER_DEFAULTS
 from sb3_mrf.wrappers import SHAPING_INFO_KEY, EmptyShapingWrapper, SummedShapingWrapper
 from sb3_mrf.zoo import config_path

@@ -10,7 +10,6 @@ import csv
 import os
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import fields as dataclass_fields
 from typing import Any
 
 import numpy as np
@@ -25,14 +24,12 @@ from sb3_mrf.benchmark.records import (
     iqm_with_ci,
     solve_fraction,
 )
-from sb3_mrf.mrf.report import ShapingTermReport, verdict
+from sb3_mrf.mrf.report import REPORT_COLUMNS, VERDICTS, verdict
 
 # The final shaping report in diagnostics.npz (BenchmarkDiagnosticsCallback): one value per auxiliary component
 # for each column, and pi_o's own return
-REPORT_COLUMNS = tuple(field.name for field in dataclass_fields(ShapingTermReport) if field.name != "name")
 REPORT_TARGET = "report_target_return"
 REPORT_KEYS = (*(f"report_{column}" for column in REPORT_COLUMNS), REPORT_TARGET)
-VERDICTS = ("helpful", "unused", "adverse")
 
 
 def load_curve(spec: RunSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -176,8 +173,7 @@ def report_rows(runs: dict[RunKey, RunRecord]) -> list[dict[str, Any]]:
         target_return = float(diagnostics.get(REPORT_TARGET, np.nan))
         for i, term in enumerate(diagnostics["auxiliary_names"]):
             row = {column: diagnostics[f"report_{column}"][i].item() for column in REPORT_COLUMNS}
-            recorded = row.pop("verdict")
-            row["verdict"] = recorded
+            recorded = row["verdict"]
             if not np.isnan(target_return):
                 row["verdict"] = verdict(
                     row["preferred"],

@@ -2,7 +2,7 @@
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
 import gymnasium as gym
@@ -74,6 +74,11 @@ class ShapingTermReport:
     mean_lambda: float
     similarity: float
     verdict: str
+
+
+# The report's columns per term, in ShapingTermReport's order, and the verdicts a term can get
+REPORT_COLUMNS = tuple(field.name for field in fields(ShapingTermReport) if field.name != "name")
+VERDICTS = ("helpful", "unused", "adverse")
 
 
 @dataclass(frozen=True)
