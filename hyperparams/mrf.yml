@@ -95,7 +95,8 @@ MountainCarContinuousShaped-v1:
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Sec. 4.3 Lunar Lander with gymnasium's dense shaping moved out of r_o into 4 components.
-# From the zoo's SAC LunarLanderContinuous-v3, with [256, 256] nets (5 actor-critics to train).
+# From the zoo's SAC LunarLanderContinuous-v3, with [64, 64] nets in place of its [256, 256]: 5 actor-critics train,
+# and at [256, 256] a gradient step costs about 6.7x SAC's wall time, at [64, 64] about SAC's (docs/results.md).
 LunarLanderContinuousSparse-v3:
   n_timesteps: !!float 5e5
   policy: 'MlpPolicy'
@@ -108,7 +109,7 @@ LunarLanderContinuousSparse-v3:
   tau: 0.01
   learning_starts: 10000
   reg_coef: 1.0
-  policy_kwargs: "dict(net_arch=[256, 256])"
+  policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Sec. 4.3 Hopper, r_o unchanged, its reward terms (forward, healthy, ctrl) as 3 components.
 # The zoo's SAC Hopper defaults (learning_starts 10k, [256, 256]), with the paper's EDAC option:
