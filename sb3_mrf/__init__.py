@@ -11,6 +11,7 @@ from sb3_mrf.wrappers import (
     InfoRewardTermsWrapper,
     PotentialShapingWrapper,
     ShapingRewardWrapper,
+    SummedShapingTerm,
     SummedShapingWrapper,
     VectorRewardAdapter,
 )
@@ -31,6 +32,7 @@ __all__ = [
     "PotentialShapingWrapper",
     "ShapingInfoError",
     "ShapingRewardWrapper",
+    "SummedShapingTerm",
     "SummedShapingWrapper",
     "VectorRewardAdapter",
 ]

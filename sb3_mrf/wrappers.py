@@ -288,6 +288,37 @@ class SummedShapingWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.
         return next_obs, float(reward) + float(self.weights @ shaping), terminated, truncated, info
 
 
+class SummedShapingTerm(_AppendShapingWrapper[ObsType, ActType], gym.utils.RecordConstructorArgs):
+    """
+    Append the sum of the inner env's shaping terms, ``sum_i f_i``, as one more term.
+
+    Its auxiliary policy is SAC on ``r_o + sum_i f_i``, summed shaping's own learner, trained inside MRF: where
+    the terms are useful only together (Lunar Lander's position, velocity, angle and leg contact), no single-term
+    auxiliary has the skill, and this one can. ``pi_o`` still learns ``r_o`` alone and follows it only where
+    ``Q_o`` rates its actions higher, and the shaping report says whether the sum helped.
+
+    Example: ``SummedShapingTerm(gym.make("LunarLanderContinuousSparse-v3"))`` has the terms
+    ``position, velocity, angle, leg_contact, summed``.
+
+    :param env: An environment that emits shaping rewards (e.g. wrapped in ``ShapingRewardWrapper``)
+    :param name: The new term's name
+    """
+
+    def __init__(self, env: gym.Env, name: str = "summed"):
+        gym.utils.RecordConstructorArgs.__init__(self, name=name)
+        super().__init__(env, names=[name])
+        if not self._inner_names:
+            raise ValueError(
+                f"{env} emits no shaping rewards to sum: wrap it in ShapingRewardWrapper or InfoRewardTermsWrapper "
+                f"first."
+            )
+
+    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
+        next_obs, reward, terminated, truncated, info = self.env.step(action)
+        self._write_shaping_rewards(info, [get_shaping_rewards(info, self._inner_names).sum()])
+        return next_obs, reward, terminated, truncated, info
+
+
 class PotentialShapingWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs):
     """
     Baseline potential-based reward shaping (Ng et al. 1999), which keeps the optimal policy unchanged.

@@ -30,6 +30,7 @@ from sb3_mrf.benchmark.methods import (
     NOVELTY_METHOD,
     PAPER_FORM,
     SUITES,
+    SUMMED_TERM_METHOD,
     TRANSFER_METHODS,
     TWO_CRITICS_METHOD,
     RunSpec,
@@ -51,7 +52,7 @@ from sb3_mrf.benchmark.runner import git_head, main, relocated, run_all, run_one
 from sb3_mrf.callbacks import BenchmarkDiagnosticsCallback, DenseReturnCallback
 from sb3_mrf.mrf.report import REPORT_COLUMNS
 from sb3_mrf.mrf.transfer import TRANSFER_DEFAULTS
-from sb3_mrf.wrappers import SHAPING_INFO_KEY, EmptyShapingWrapper, SummedShapingWrapper
+from sb3_mrf.wrappers import SHAPING_INFO_KEY, EmptyShapingWrapper, SummedShapingTerm, SummedShapingWrapper
 from sb3_mrf.zoo import config_path
 
 
@@ -527,6 +528,27 @@ def test_hoppers_two_critic_ablation_is_the_recommended_set_with_the_entrys_net_
     assert model.critic.n_critics == 2 and model.critic_diversity_coef == 0.0
     with pytest.raises(ValueError, match="Hopper's ensemble ablation"):
         make_run_spec("LunarLanderContinuousSparse-v3", TWO_CRITICS_METHOD, 0, "small", "out")
+
+
+def test_the_summed_term_method_is_the_recommended_set_with_the_sum_of_the_entrys_terms_added():
+    spec = make_run_spec("LunarLanderContinuousSparse-v3", SUMMED_TERM_METHOD, 0, "small", "out")
+    recommended = make_run_spec("LunarLanderContinuousSparse-v3", "mrf_transfer_eval", 0, "small", "out").hyperparams
+    options = {key: value for key, value in spec.hyperparams.items() if key != "callback"}
+    assert options.pop("env_wrapper") == ["sb3_mrf.wrappers.SummedShapingTerm"]
+    assert options == {key: value for key, value in recommended.items() if key != "callback"}
+    # The env writes r_o and its four terms; the sum of the terms is gymnasium's shaping: r_o + summed is its reward
+    env = SummedShapingTerm(gym.make("LunarLanderContinuousSparse-v3"))
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(30):
+        _, reward, *_, info = env.step(env.action_space.sample())
+        assert reward + info[SHAPING_INFO_KEY][-1] == pytest.approx(info["dense_reward"], abs=1e-4)
+    # Entries with their own wrappers keep them, the sum of their terms added after
+    spec = make_run_spec("MountainCarContinuous-v0", SUMMED_TERM_METHOD, 0, "small", "out")
+    assert spec.hyperparams["env_wrapper"] == [
+        "sb3_mrf.shaping_sets.MountainCarContinuousShaping",
+        "sb3_mrf.wrappers.SummedShapingTerm",
+    ]
 
 
 @pytest.mark.parametrize(

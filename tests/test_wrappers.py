@@ -16,6 +16,7 @@ from sb3_mrf.wrappers import (
     InfoRewardTermsWrapper,
     PotentialShapingWrapper,
     ShapingRewardWrapper,
+    SummedShapingTerm,
     SummedShapingWrapper,
     VectorRewardAdapter,
 )
@@ -274,6 +275,27 @@ def test_summed_shaping_needs_one_weight_per_component_and_shaping_rewards():
         SummedShapingWrapper(inner, weights=[1.0])
     with pytest.raises(ValueError, match="emits no shaping rewards to sum: wrap it in ShapingRewardWrapper"):
         SummedShapingWrapper(LineEnv())
+
+
+def test_summed_term_appends_the_sum_of_the_inner_terms_and_keeps_the_reward():
+    inner = InfoRewardTermsWrapper(LineEnv(), ["reward_forward", "reward_ctrl"])
+    env = SummedShapingTerm(inner)
+    assert shaping_names(env) == ("reward_forward", "reward_ctrl", "summed")
+    env.reset(seed=0)
+    for action in (0.5, -0.8):
+        _, reward, _, _, info = step_a(env, action)
+        forward, ctrl, summed = info[SHAPING_INFO_KEY]
+        assert summed == np.float32(forward + ctrl) and ctrl == pytest.approx(-0.1 * action**2)
+        assert reward == pytest.approx(float(env.unwrapped.x))  # r_o untouched
+    assert shaping_names(SummedShapingTerm(inner, name="all")) == ("reward_forward", "reward_ctrl", "all")
+
+
+def test_summed_term_needs_terms_to_sum_and_a_new_name():
+    with pytest.raises(ValueError, match="emits no shaping rewards to sum: wrap it in ShapingRewardWrapper"):
+        SummedShapingTerm(LineEnv())
+    inner = InfoRewardTermsWrapper(LineEnv(), ["reward_forward", "reward_ctrl"])
+    with pytest.raises(ValueError, match="Duplicate shaping component name 'reward_ctrl'"):
+        SummedShapingTerm(inner, name="reward_ctrl")
 
 
 def test_potential_shaping_zeroes_the_potential_at_termination():

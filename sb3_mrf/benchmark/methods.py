@@ -121,6 +121,9 @@ NOVELTY_METHOD = "sac_novelty"
 # otherwise: what the ensemble buys.
 TWO_CRITICS_METHOD = "mrf_transfer_eval_2q"
 TWO_CRITICS_HYPERPARAMS = {"critic_diversity_coef": 0.0, "policy_kwargs": {"net_arch": [256, 256], "n_critics": 2}}
+# The recommended set with the sum of the entry's terms as one more term (sb3_mrf.wrappers.SummedShapingTerm): summed
+# shaping's learner as an auxiliary. Lunar Lander's terms are useful only together, and no single-term policy lands.
+SUMMED_TERM_METHOD = "mrf_transfer_eval_summed"
 # What answers "does transfer beat the baselines": the three SAC baselines, the paper, and the candidates for the
 # default: both mechanisms with the episode-return bound, with auxiliaries acting to the episode's end, that with
 # SAC's objective for pi_o (lambda and Eq. 5 then only diagnostics), and that with the evaluated guide (the
@@ -187,7 +190,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=50.0,
         discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS, "tqc"),
+        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS, SUMMED_TERM_METHOD, "tqc"),
         dense_return=True,
         small_hyperparams={"learning_starts": 2_000},
     ),
@@ -224,6 +227,7 @@ ALL_METHODS = (
     PAPER_BOUND_METHOD,
     *TRANSFER_METHODS,
     TWO_CRITICS_METHOD,
+    SUMMED_TERM_METHOD,
     *HUNGRY_THIRSTY_LISTS,
     "dqn",
     "sac_gsde",
@@ -297,6 +301,8 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
       ``kl_coef: 1`` and the transfer options of ``TRANSFER_METHODS``; ``mrf_transfer_eval`` is MRF's default.
     - ``mrf_transfer_eval_2q`` (Hopper): ``mrf_transfer_eval`` with SAC's 2 critics per component in place of
       the entry's EDAC ensemble of 5 and its diversity term.
+    - ``mrf_transfer_eval_summed`` (Lunar Lander's suite; defined on every env whose entry emits terms):
+      ``mrf_transfer_eval`` with ``SummedShapingTerm`` after the entry's wrappers, the sum of its terms as one more.
     - ``mrf_5`` (Hungry-Thirsty, Sec. 4.2): ``mrf.yml``'s entry in the paper's form with the paper's MRF_5
       shaping list (``EnvSetup.component_lists``). The paper's MRF_7 is ``mrf_reg_adv``.
     - ``dqn``: SB3's DQN, ``hyperparams/dqn_original.yml`` (discrete envs).
@@ -363,6 +369,10 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
             raise ValueError(f"{method} is Hopper's ensemble ablation (HopperShaped-v5), not defined on {env_id}")
         recommended = TRANSFER_METHODS["mrf_transfer_eval"]
         spec.hyperparams = {**recommended, **TWO_CRITICS_HYPERPARAMS, "kl_coef": 1.0, "callback": [diagnostics]}
+    elif method == SUMMED_TERM_METHOD:
+        wrappers = [*entry_wrappers(env_id), "sb3_mrf.wrappers.SummedShapingTerm"]
+        spec.hyperparams = {**TRANSFER_METHODS["mrf_transfer_eval"], "kl_coef": 1.0, "callback": [diagnostics]}
+        spec.hyperparams["env_wrapper"] = wrappers
     elif method in setup.component_lists:
         spec.hyperparams = {"env_kwargs": setup.component_lists[method], "callback": [diagnostics]}
         spec.hyperparams.update({**TRANSFER_METHODS["mrf_paper"], **setup.paper_form_hyperparams})
@@ -409,12 +419,16 @@ def novelty_bonus_wrappers(env_id: str) -> list[Any]:
     The ``env_wrapper`` list of ``sac_novelty``: the env's shaping dropped, then the novelty term of its ``mrf.yml``
     entry added and summed into the reward. The zoo's ``Monitor`` sits below, so evaluations still score ``r_o``.
     """
-    wrappers = read_zoo_entry(config_path("mrf.yml"), env_id).get("env_wrapper") or []
-    wrappers = [wrappers] if isinstance(wrappers, str | dict) else wrappers  # the zoo takes one or a list
-    novelty = [wrapper for wrapper in wrappers if "CountNoveltyShaping" in str(wrapper)]
+    novelty = [wrapper for wrapper in entry_wrappers(env_id) if "CountNoveltyShaping" in str(wrapper)]
     if not novelty:
         raise ValueError(f"{NOVELTY_METHOD} adds the novelty term of mrf.yml's entry, and {env_id}'s adds none")
     return ["sb3_mrf.wrappers.EmptyShapingWrapper", *novelty, "sb3_mrf.wrappers.SummedShapingWrapper"]
+
+
+def entry_wrappers(env_id: str) -> list[Any]:
+    """The ``env_wrapper`` list of the env's ``mrf.yml`` entry (the zoo takes one wrapper or a list; none: empty)."""
+    wrappers = read_zoo_entry(config_path("mrf.yml"), env_id).get("env_wrapper") or []
+    return [wrappers] if isinstance(wrappers, str | dict) else list(wrappers)
 
 
 def read_zoo_entry(path: str, env_id: str) -> dict[str, Any]:
