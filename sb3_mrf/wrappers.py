@@ -290,7 +290,8 @@ class SummedShapingWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.
 
 class SummedShapingTerm(_AppendShapingWrapper[ObsType, ActType], gym.utils.RecordConstructorArgs):
     """
-    Append the sum of the inner env's shaping terms, ``sum_i f_i``, as one more term.
+    Append the sum of the inner env's shaping terms, ``sum_i f_i``, as one more term, or with ``keep_terms=False``
+    put it in their place.
 
     Its auxiliary policy is SAC on ``r_o + sum_i f_i``, summed shaping's own learner, trained inside MRF: where
     the terms are useful only together (Lunar Lander's position, velocity, angle and leg contact), no single-term
@@ -298,24 +299,32 @@ class SummedShapingTerm(_AppendShapingWrapper[ObsType, ActType], gym.utils.Recor
     ``Q_o`` rates its actions higher, and the shaping report says whether the sum helped.
 
     Example: ``SummedShapingTerm(gym.make("LunarLanderContinuousSparse-v3"))`` has the terms
-    ``position, velocity, angle, leg_contact, summed``.
+    ``position, velocity, angle, leg_contact, summed``; with ``keep_terms=False``, ``summed`` alone.
 
     :param env: An environment that emits shaping rewards (e.g. wrapped in ``ShapingRewardWrapper``)
     :param name: The new term's name
+    :param keep_terms: Keep the inner terms before the sum (False: the sum is the only term)
     """
 
-    def __init__(self, env: gym.Env, name: str = "summed"):
-        gym.utils.RecordConstructorArgs.__init__(self, name=name)
+    def __init__(self, env: gym.Env, name: str = "summed", keep_terms: bool = True):
+        gym.utils.RecordConstructorArgs.__init__(self, name=name, keep_terms=keep_terms)
         super().__init__(env, names=[name])
         if not self._inner_names:
             raise ValueError(
                 f"{env} emits no shaping rewards to sum: wrap it in ShapingRewardWrapper or InfoRewardTermsWrapper "
                 f"first."
             )
+        self.keep_terms = keep_terms
+        if not keep_terms:
+            self.shaping_names = (name,)
 
     def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
         next_obs, reward, terminated, truncated, info = self.env.step(action)
-        self._write_shaping_rewards(info, [get_shaping_rewards(info, self._inner_names).sum()])
+        summed = get_shaping_rewards(info, self._inner_names).sum(keepdims=True)
+        if self.keep_terms:
+            self._write_shaping_rewards(info, summed)
+        else:
+            info[SHAPING_INFO_KEY] = summed
         return next_obs, reward, terminated, truncated, info
 
 

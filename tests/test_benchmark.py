@@ -30,6 +30,7 @@ from sb3_mrf.benchmark.methods import (
     NOVELTY_METHOD,
     PAPER_FORM,
     SUITES,
+    SUMMED_ONLY_METHOD,
     SUMMED_TERM_METHOD,
     TRANSFER_METHODS,
     TWO_CRITICS_METHOD,
@@ -534,7 +535,7 @@ def test_the_summed_term_method_is_the_recommended_set_with_the_sum_of_the_entry
     spec = make_run_spec("LunarLanderContinuousSparse-v3", SUMMED_TERM_METHOD, 0, "small", "out")
     recommended = make_run_spec("LunarLanderContinuousSparse-v3", "mrf_transfer_eval", 0, "small", "out").hyperparams
     options = {key: value for key, value in spec.hyperparams.items() if key != "callback"}
-    assert options.pop("env_wrapper") == ["sb3_mrf.wrappers.SummedShapingTerm"]
+    assert options.pop("env_wrapper") == [{"sb3_mrf.wrappers.SummedShapingTerm": {"keep_terms": True}}]
     assert options == {key: value for key, value in recommended.items() if key != "callback"}
     # The env writes r_o and its four terms; the sum of the terms is gymnasium's shaping: r_o + summed is its reward
     env = SummedShapingTerm(gym.make("LunarLanderContinuousSparse-v3"))
@@ -543,11 +544,11 @@ def test_the_summed_term_method_is_the_recommended_set_with_the_sum_of_the_entry
     for _ in range(30):
         _, reward, *_, info = env.step(env.action_space.sample())
         assert reward + info[SHAPING_INFO_KEY][-1] == pytest.approx(info["dense_reward"], abs=1e-4)
-    # Entries with their own wrappers keep them, the sum of their terms added after
-    spec = make_run_spec("MountainCarContinuous-v0", SUMMED_TERM_METHOD, 0, "small", "out")
+    # Entries with their own wrappers keep them, the sum of their terms after them (here in their place)
+    spec = make_run_spec("MountainCarContinuous-v0", SUMMED_ONLY_METHOD, 0, "small", "out")
     assert spec.hyperparams["env_wrapper"] == [
         "sb3_mrf.shaping_sets.MountainCarContinuousShaping",
-        "sb3_mrf.wrappers.SummedShapingTerm",
+        {"sb3_mrf.wrappers.SummedShapingTerm": {"keep_terms": False}},
     ]
 
 

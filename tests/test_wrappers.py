@@ -290,6 +290,15 @@ def test_summed_term_appends_the_sum_of_the_inner_terms_and_keeps_the_reward():
     assert shaping_names(SummedShapingTerm(inner, name="all")) == ("reward_forward", "reward_ctrl", "all")
 
 
+def test_summed_term_alone_replaces_the_inner_terms():
+    env = SummedShapingTerm(InfoRewardTermsWrapper(LineEnv(), ["reward_forward", "reward_ctrl"]), keep_terms=False)
+    assert shaping_names(env) == ("summed",)
+    env.reset(seed=0)
+    _, reward, _, _, info = step_a(env, 0.5)
+    np.testing.assert_allclose(info[SHAPING_INFO_KEY], [0.5 - 0.025], rtol=1e-6)
+    assert info[SHAPING_INFO_KEY].dtype == np.float32 and reward == 0.5
+
+
 def test_summed_term_needs_terms_to_sum_and_a_new_name():
     with pytest.raises(ValueError, match="emits no shaping rewards to sum: wrap it in ShapingRewardWrapper"):
         SummedShapingTerm(LineEnv())

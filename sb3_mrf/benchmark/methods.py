@@ -124,6 +124,9 @@ TWO_CRITICS_HYPERPARAMS = {"critic_diversity_coef": 0.0, "policy_kwargs": {"net_
 # The recommended set with the sum of the entry's terms as one more term (sb3_mrf.wrappers.SummedShapingTerm): summed
 # shaping's learner as an auxiliary. Lunar Lander's terms are useful only together, and no single-term policy lands.
 SUMMED_TERM_METHOD = "mrf_transfer_eval_summed"
+# That with the sum as the only term (keep_terms=False): one auxiliary, summed shaping's learner, which then acts for
+# more of the time than one of five.
+SUMMED_ONLY_METHOD = "mrf_transfer_eval_summed_only"
 # What answers "does transfer beat the baselines": the three SAC baselines, the paper, and the candidates for the
 # default: both mechanisms with the episode-return bound, with auxiliaries acting to the episode's end, that with
 # SAC's objective for pi_o (lambda and Eq. 5 then only diagnostics), and that with the evaluated guide (the
@@ -190,7 +193,16 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=50.0,
         discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS, SUMMED_TERM_METHOD, "tqc"),
+        methods=(
+            "sac",
+            "sac_rs",
+            "sac_pbrs",
+            *MRF_METHODS,
+            *TRANSFER_METHODS,
+            SUMMED_TERM_METHOD,
+            SUMMED_ONLY_METHOD,
+            "tqc",
+        ),
         dense_return=True,
         small_hyperparams={"learning_starts": 2_000},
     ),
@@ -228,6 +240,7 @@ ALL_METHODS = (
     *TRANSFER_METHODS,
     TWO_CRITICS_METHOD,
     SUMMED_TERM_METHOD,
+    SUMMED_ONLY_METHOD,
     *HUNGRY_THIRSTY_LISTS,
     "dqn",
     "sac_gsde",
@@ -302,7 +315,8 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
     - ``mrf_transfer_eval_2q`` (Hopper): ``mrf_transfer_eval`` with SAC's 2 critics per component in place of
       the entry's EDAC ensemble of 5 and its diversity term.
     - ``mrf_transfer_eval_summed`` (Lunar Lander's suite; defined on every env whose entry emits terms):
-      ``mrf_transfer_eval`` with ``SummedShapingTerm`` after the entry's wrappers, the sum of its terms as one more.
+      ``mrf_transfer_eval`` with ``SummedShapingTerm`` after the entry's wrappers, the sum of its terms as one more;
+      ``mrf_transfer_eval_summed_only`` with the sum as the only term.
     - ``mrf_5`` (Hungry-Thirsty, Sec. 4.2): ``mrf.yml``'s entry in the paper's form with the paper's MRF_5
       shaping list (``EnvSetup.component_lists``). The paper's MRF_7 is ``mrf_reg_adv``.
     - ``dqn``: SB3's DQN, ``hyperparams/dqn_original.yml`` (discrete envs).
@@ -369,8 +383,9 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
             raise ValueError(f"{method} is Hopper's ensemble ablation (HopperShaped-v5), not defined on {env_id}")
         recommended = TRANSFER_METHODS["mrf_transfer_eval"]
         spec.hyperparams = {**recommended, **TWO_CRITICS_HYPERPARAMS, "kl_coef": 1.0, "callback": [diagnostics]}
-    elif method == SUMMED_TERM_METHOD:
-        wrappers = [*entry_wrappers(env_id), "sb3_mrf.wrappers.SummedShapingTerm"]
+    elif method in (SUMMED_TERM_METHOD, SUMMED_ONLY_METHOD):
+        summed = {"sb3_mrf.wrappers.SummedShapingTerm": {"keep_terms": method == SUMMED_TERM_METHOD}}
+        wrappers = [*entry_wrappers(env_id), summed]
         spec.hyperparams = {**TRANSFER_METHODS["mrf_transfer_eval"], "kl_coef": 1.0, "callback": [diagnostics]}
         spec.hyperparams["env_wrapper"] = wrappers
     elif method in setup.component_lists:
