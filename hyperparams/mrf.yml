@@ -95,8 +95,10 @@ MountainCarContinuousShaped-v1:
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Sec. 4.3 Lunar Lander with gymnasium's dense shaping moved out of r_o into 4 components.
-# From the zoo's SAC LunarLanderContinuous-v3, with [64, 64] nets in place of its [256, 256]: 5 actor-critics train,
-# and at [256, 256] a gradient step costs about 6.7x SAC's wall time, at [64, 64] about SAC's (docs/results.md).
+# From the zoo's SAC LunarLanderContinuous-v3, with [256, 256] nets (5 actor-critics to train). At [64, 64] a step
+# costs about SAC's at [256, 256], but SAC on summed shaping did not land in 50k steps at [64, 64] (2 seeds) where at
+# [256, 256] it did; the 50k runs of docs/results.md that used [64, 64] say so. On this env the sum of the terms as
+# the only term (env_wrapper: {sb3_mrf.wrappers.SummedShapingTerm: {keep_terms: False}}) landed on 2 of 3 seeds.
 LunarLanderContinuousSparse-v3:
   n_timesteps: !!float 5e5
   policy: 'MlpPolicy'
@@ -109,7 +111,7 @@ LunarLanderContinuousSparse-v3:
   tau: 0.01
   learning_starts: 10000
   reg_coef: 1.0
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  policy_kwargs: "dict(net_arch=[256, 256])"
 
 # Sec. 4.3 Hopper, r_o unchanged, its reward terms (forward, healthy, ctrl) as 3 components.
 # The zoo's SAC Hopper defaults (learning_starts 10k, [256, 256]), with the paper's EDAC option:
