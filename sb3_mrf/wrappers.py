@@ -250,6 +250,13 @@ def _check_original_index(original_index: int, reward_dim: int) -> None:
         raise ValueError(f"original_index={original_index} is out of range for a reward vector of length {reward_dim}.")
 
 
+def _nothing_to_sum(env: gym.Env) -> ValueError:
+    """The error of a wrapper that sums shaping rewards, on an env that emits none."""
+    return ValueError(
+        f"{env} emits no shaping rewards to sum: wrap it in ShapingRewardWrapper or InfoRewardTermsWrapper first."
+    )
+
+
 class SummedShapingWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs):
     """
     Baseline "traditional reward shaping": add the weighted shaping rewards to the reward.
@@ -268,10 +275,7 @@ class SummedShapingWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.
         gym.utils.RecordConstructorArgs.__init__(self, weights=weights)
         gym.Wrapper.__init__(self, env)
         if not env.has_wrapper_attr(SHAPING_NAMES_ATTR):
-            raise ValueError(
-                f"{env} emits no shaping rewards to sum: wrap it in ShapingRewardWrapper or InfoRewardTermsWrapper "
-                f"first."
-            )
+            raise _nothing_to_sum(env)
         self._inner_names = get_shaping_names(env)
         n = len(self._inner_names)
         self.weights = np.ones(n, dtype=np.float32) if weights is None else np.asarray(weights, dtype=np.float32)
@@ -310,21 +314,15 @@ class SummedShapingTerm(_AppendShapingWrapper[ObsType, ActType], gym.utils.Recor
         gym.utils.RecordConstructorArgs.__init__(self, name=name, keep_terms=keep_terms)
         super().__init__(env, names=[name])
         if not self._inner_names:
-            raise ValueError(
-                f"{env} emits no shaping rewards to sum: wrap it in ShapingRewardWrapper or InfoRewardTermsWrapper "
-                f"first."
-            )
+            raise _nothing_to_sum(env)
         self.keep_terms = keep_terms
         if not keep_terms:
             self.shaping_names = (name,)
 
     def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
         next_obs, reward, terminated, truncated, info = self.env.step(action)
-        summed = get_shaping_rewards(info, self._inner_names).sum(keepdims=True)
-        if self.keep_terms:
-            self._write_shaping_rewards(info, summed)
-        else:
-            info[SHAPING_INFO_KEY] = summed
+        inner = get_shaping_rewards(info, self._inner_names)
+        info[SHAPING_INFO_KEY] = np.append(inner, inner.sum()) if self.keep_terms else inner.sum(keepdims=True)
         return next_obs, reward, terminated, truncated, info
 
 

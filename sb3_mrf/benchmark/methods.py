@@ -385,9 +385,12 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         spec.hyperparams = {**recommended, **TWO_CRITICS_HYPERPARAMS, "kl_coef": 1.0, "callback": [diagnostics]}
     elif method in (SUMMED_TERM_METHOD, SUMMED_ONLY_METHOD):
         summed = {"sb3_mrf.wrappers.SummedShapingTerm": {"keep_terms": method == SUMMED_TERM_METHOD}}
-        wrappers = [*entry_wrappers(env_id), summed]
-        spec.hyperparams = {**TRANSFER_METHODS["mrf_transfer_eval"], "kl_coef": 1.0, "callback": [diagnostics]}
-        spec.hyperparams["env_wrapper"] = wrappers
+        spec.hyperparams = {
+            **TRANSFER_METHODS["mrf_transfer_eval"],
+            "kl_coef": 1.0,
+            "callback": [diagnostics],
+            "env_wrapper": [*entry_wrappers(env_id), summed],
+        }
     elif method in setup.component_lists:
         spec.hyperparams = {"env_kwargs": setup.component_lists[method], "callback": [diagnostics]}
         spec.hyperparams.update({**TRANSFER_METHODS["mrf_paper"], **setup.paper_form_hyperparams})
