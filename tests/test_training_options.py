@@ -81,6 +81,7 @@ NON_DEFAULTS: dict[str, Any] = dict(
     guide_coef=3.0,
     guide_margin=0.05,
     guide_eval_episodes=1,
+    guide_eval_memory=0.3,
     behaviour="scheduled",
     behaviour_kwargs=dict(segment_length=7, auxiliary_segment_length=9),
     target_bootstrap="best",

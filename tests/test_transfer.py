@@ -129,6 +129,33 @@ def test_the_evaluated_guide_pulls_towards_the_best_auxiliary_past_the_margin_an
     assert guide.weight < 1e-10  # at r_o's optimum the pull vanishes
 
 
+def test_with_memory_the_evaluated_guide_takes_the_lead_from_each_policys_moving_average():
+    # One run's evaluations on Lunar Lander: the summed policy lands, then ties pi_o at -98 on one evaluation
+    evaluations = [np.array([-26.0, -164.0]), np.array([-98.0, -98.0]), np.array([-26.0, -164.0])]
+    last_alone = EvaluatedGuide(n_auxiliary=1, eval_freq=1_000, margin=0.1, decay=0.5)
+    averaged = EvaluatedGuide(n_auxiliary=1, eval_freq=1_000, margin=0.1, decay=0.5, memory=0.8)
+    weights = {"last": [], "averaged": []}
+    for step, returns in enumerate(evaluations, start=1):
+        for name, guide in (("last", last_alone), ("averaged", averaged)):
+            guide.update(returns, coef=10.0, num_timesteps=1_000 * step)
+            weights[name].append(guide.weight)
+    np.testing.assert_allclose(averaged.average_returns[0], 0.8 * (0.8 * -26 + 0.2 * -98) + 0.2 * -26)
+    np.testing.assert_allclose(averaged.average_returns[1], 0.8 * (0.8 * -164 + 0.2 * -98) + 0.2 * -164)
+    np.testing.assert_array_equal(averaged.returns, evaluations[-1])  # the last evaluation, as logged
+    assert weights["last"] == pytest.approx([10.0, 5.0, 10.0])  # the tie halves the pull
+    assert weights["averaged"] == pytest.approx([10.0, 10.0, 10.0])  # averaged, the summed policy still leads by 73%
+    np.testing.assert_allclose(last_alone.pull_shares(), [2 / 3])
+    np.testing.assert_allclose(averaged.pull_shares(), [1.0])
+
+
+def test_averaged_the_pull_still_fades_once_pi_o_is_as_good():
+    guide = EvaluatedGuide(n_auxiliary=1, eval_freq=1, margin=0.1, decay=0.5, memory=0.8)
+    guide.update(np.array([100.0, 0.0]), coef=10.0, num_timesteps=1)
+    for step in range(2, 60):
+        guide.update(np.array([100.0, 100.0]), coef=10.0, num_timesteps=step)  # pi_o has caught up for good
+    assert guide.weight < 1e-6
+
+
 def test_the_evaluated_guide_overrides_the_critics_guide_only_where_it_outweighs_it():
     ratings = th.tensor([[0.0, -2.0, -1.0], [-2.0, 0.0, -1.0], [-1.0, -1.0, -1.0]])  # critic guides: 0, 1, none
     critic = critic_guidance(ratings, coef=10.0, margin=0.01)  # weights 10, 10, 0
@@ -148,6 +175,7 @@ def test_the_evaluated_guide_overrides_the_critics_guide_only_where_it_outweighs
         (dict(eval_freq=0), "eval_freq must be a whole number of steps >= 1"),
         (dict(eval_freq=100, margin=0.0), "margin must lie in"),
         (dict(eval_freq=100, decay=1.0), "decay must lie in"),
+        (dict(eval_freq=100, memory=-0.1), "memory must lie in"),
     ],
 )
 def test_bad_evaluated_guide_settings_are_refused(kwargs, message):
@@ -177,7 +205,9 @@ def test_by_default_the_evaluated_guide_turns_itself_off_with_a_warning_where_it
 
 
 def test_the_evaluated_guide_is_logged_and_survives_save_and_load(tmp_path):
-    model = MRF("MlpPolicy", "RandomWalk-v0", transfer="guided", guide_eval_freq=100, seed=0, **TINY)
+    model = MRF(
+        "MlpPolicy", "RandomWalk-v0", transfer="guided", guide_eval_freq=100, guide_eval_memory=0.5, seed=0, **TINY
+    )
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(300)
     guide = model.evaluated_guide
@@ -191,6 +221,7 @@ def test_the_evaluated_guide_is_logged_and_survives_save_and_load(tmp_path):
     assert loaded.guide_eval_env is None  # not saved: rebuilt from the registered env at the next evaluation
     assert (loaded.evaluated_guide.guide, loaded.evaluated_guide.weight) == (guide.guide, guide.weight)
     np.testing.assert_array_equal(loaded.evaluated_guide.returns, guide.returns)
+    np.testing.assert_array_equal(loaded.evaluated_guide.average_returns, guide.average_returns)
     np.testing.assert_array_equal(loaded.evaluated_guide.pulls, guide.pulls)
     assert guide.evaluations == 3  # at 100, 200 and 300 steps: train runs at every step
     rows = model.shaping_report().rows
@@ -452,6 +483,7 @@ def test_bad_schedule_settings_are_refused(kwargs, message):
         ),
         (dict(kl_coef=100.0), r"kl_coef=100.0 weights Eq. 8's KL term, and target_objective='sac' .* transfer='paper'"),
         (dict(transfer="guided", guide_eval_episodes=0), "guide_eval_episodes must be a whole number >= 1"),
+        (dict(guide_eval_memory=1.0), r"guide_eval_memory must lie in \[0, 1\) \(0: the last evaluation alone\)"),
     ],
 )
 def test_bad_transfer_settings_are_refused(kwargs, message):

@@ -127,6 +127,15 @@ SUMMED_TERM_METHOD = "mrf_transfer_eval_summed"
 # That with the sum as the only term (keep_terms=False): one auxiliary, summed shaping's learner, which then acts for
 # more of the time than one of five.
 SUMMED_ONLY_METHOD = "mrf_transfer_eval_summed_only"
+# That with the evaluated guide's lead taken from each policy's moving average of its evaluations (guide_eval_memory
+# 0.8: about the last 5, 10 episodes): where a policy lands on some episodes only, 2 episodes' returns swing by more
+# than the lead, and one evaluation that finds none halves the pull.
+SUMMED_ONLY_AVERAGED_METHOD = "mrf_transfer_eval_summed_avg"
+SUMMED_METHODS = {
+    SUMMED_TERM_METHOD: {"keep_terms": True},
+    SUMMED_ONLY_METHOD: {"keep_terms": False},
+    SUMMED_ONLY_AVERAGED_METHOD: {"keep_terms": False, "guide_eval_memory": 0.8},
+}
 # What answers "does transfer beat the baselines": the three SAC baselines, the paper, and the candidates for the
 # default: both mechanisms with the episode-return bound, with auxiliaries acting to the episode's end, that with
 # SAC's objective for pi_o (lambda and Eq. 5 then only diagnostics), and that with the evaluated guide (the
@@ -199,8 +208,7 @@ ENVS: dict[str, EnvSetup] = {
             "sac_pbrs",
             *MRF_METHODS,
             *TRANSFER_METHODS,
-            SUMMED_TERM_METHOD,
-            SUMMED_ONLY_METHOD,
+            *SUMMED_METHODS,
             "tqc",
         ),
         dense_return=True,
@@ -239,8 +247,7 @@ ALL_METHODS = (
     PAPER_BOUND_METHOD,
     *TRANSFER_METHODS,
     TWO_CRITICS_METHOD,
-    SUMMED_TERM_METHOD,
-    SUMMED_ONLY_METHOD,
+    *SUMMED_METHODS,
     *HUNGRY_THIRSTY_LISTS,
     "dqn",
     "sac_gsde",
@@ -383,10 +390,12 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
             raise ValueError(f"{method} is Hopper's ensemble ablation (HopperShaped-v5), not defined on {env_id}")
         recommended = TRANSFER_METHODS["mrf_transfer_eval"]
         spec.hyperparams = {**recommended, **TWO_CRITICS_HYPERPARAMS, "kl_coef": 1.0, "callback": [diagnostics]}
-    elif method in (SUMMED_TERM_METHOD, SUMMED_ONLY_METHOD):
-        summed = {"sb3_mrf.wrappers.SummedShapingTerm": {"keep_terms": method == SUMMED_TERM_METHOD}}
+    elif method in SUMMED_METHODS:
+        options = dict(SUMMED_METHODS[method])
+        summed = {"sb3_mrf.wrappers.SummedShapingTerm": {"keep_terms": options.pop("keep_terms")}}
         spec.hyperparams = {
             **TRANSFER_METHODS["mrf_transfer_eval"],
+            **options,
             "kl_coef": 1.0,
             "callback": [diagnostics],
             "env_wrapper": [*entry_wrappers(env_id), summed],

@@ -233,6 +233,9 @@ class MRF(OffPolicyAlgorithm):
         evaluation episodes do not enter the replay buffer or ``num_timesteps`` (beyond the paper, see
         ``docs/mrf.md``, "Transfer")
     :param guide_eval_episodes: deterministic episodes per policy and evaluation
+    :param guide_eval_memory: the weight of the past in each policy's moving average of its evaluated returns, from
+        which the evaluated guide takes the lead (0: the last evaluation alone; beyond the paper, see ``docs/mrf.md``,
+        "Transfer")
     :param guide_eval_env: the env of those evaluations, whose reward is ``r_o``; None: a fresh copy of the
         training env's registered env (not saved with the model). An env built by hand is not registered, nor are
         ``SubprocVecEnv``'s sub-envs in this process: pass one here. Otherwise an explicit ``guide_eval_freq`` raises
@@ -304,6 +307,7 @@ class MRF(OffPolicyAlgorithm):
         guide_margin: float = 0.01,
         guide_eval_freq: int | None = None,
         guide_eval_episodes: int = 2,
+        guide_eval_memory: float = 0.0,
         guide_eval_env: GymEnv | None = None,
         behaviour: str | None = None,
         behaviour_kwargs: dict[str, Any] | None = None,
@@ -370,6 +374,10 @@ class MRF(OffPolicyAlgorithm):
             )
         if not (isinstance(guide_eval_episodes, int | np.integer) and guide_eval_episodes >= 1):
             raise ValueError(f"guide_eval_episodes must be a whole number >= 1, got {guide_eval_episodes!r}")
+        if not 0.0 <= guide_eval_memory < 1.0:
+            raise ValueError(
+                f"guide_eval_memory must lie in [0, 1) (0: the last evaluation alone), got {guide_eval_memory}"
+            )
         if target_bootstrap not in TARGET_BOOTSTRAPS:
             raise ValueError(
                 f"target_bootstrap must be one of {TARGET_BOOTSTRAPS} ('own' is SAC's, Eq. 6), got {target_bootstrap!r}"
@@ -424,6 +432,7 @@ class MRF(OffPolicyAlgorithm):
         # Left at None: the evaluated guide turns itself off, with a warning, where it has no env to evaluate on
         self.guide_eval_by_default = chosen["guide_eval_freq"] is None
         self.guide_eval_episodes = guide_eval_episodes
+        self.guide_eval_memory = guide_eval_memory
         self.guide_eval_env = guide_eval_env
         self.behaviour = behaviour
         self.behaviour_kwargs = dict(behaviour_kwargs or {})
@@ -551,7 +560,7 @@ class MRF(OffPolicyAlgorithm):
                 **{"preference_margin": self.guide_margin, "discount": self.gamma, **self.behaviour_kwargs},
             )
         if self.guide_eval_freq > 0 and self.n_auxiliary > 0 and self.evaluated_guide is None:
-            self.evaluated_guide = EvaluatedGuide(self.n_auxiliary, self.guide_eval_freq)
+            self.evaluated_guide = EvaluatedGuide(self.n_auxiliary, self.guide_eval_freq, memory=self.guide_eval_memory)
         self._restore_saved_rng_states()
 
     def _restore_saved_rng_states(self) -> None:

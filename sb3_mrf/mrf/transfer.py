@@ -98,23 +98,32 @@ class EvaluatedGuide:
     pulled towards it on every state, with ``guide_weight``'s ramp, until an evaluation finds ``pi_o`` as good. At
     ``r_o``'s optimum no auxiliary's return beats ``pi_o``'s, so nothing pulls.
 
+    With ``memory`` above 0 the lead is taken from each policy's exponential moving average of its evaluations,
+    ``R_bar <- memory * R_bar + (1 - memory) * R`` (the first evaluation sets it), instead of the last evaluation
+    alone. Where a policy reaches the goal on some episodes only, a few episodes' returns swing by more than the
+    lead, and one evaluation that finds no lead halves the pull (docs/mrf.md, "Transfer"). The average also keeps the
+    pull on for a few evaluations after ``pi_o`` first matches the guide, while ``Q_o`` learns what ``pi_o`` now does.
+
     :param n_auxiliary: ``m``
     :param eval_freq: environment steps between evaluations
     :param margin: the relative lead of an auxiliary's return over ``pi_o``'s below which nothing pulls
     :param decay: the factor of the last pull at each evaluation that finds no lead
+    :param memory: the weight of the past in each policy's average evaluated return (0: the last evaluation alone)
     """
 
-    def __init__(self, n_auxiliary: int, eval_freq: int, margin: float = 0.1, decay: float = 0.5):
+    def __init__(self, n_auxiliary: int, eval_freq: int, margin: float = 0.1, decay: float = 0.5, memory: float = 0.0):
         if not (isinstance(eval_freq, int | np.integer) and eval_freq >= 1):
             raise ValueError(f"eval_freq must be a whole number of steps >= 1, got {eval_freq!r}")
         if not 0.0 < margin < 1.0:
             raise ValueError(f"margin must lie in (0, 1), got {margin}")
-        if not 0.0 <= decay < 1.0:
-            raise ValueError(f"decay must lie in [0, 1), got {decay}")
-        self.eval_freq, self.margin, self.decay = int(eval_freq), margin, decay
+        for name, value in (("decay", decay), ("memory", memory)):
+            if not 0.0 <= value < 1.0:
+                raise ValueError(f"{name} must lie in [0, 1), got {value}")
+        self.eval_freq, self.margin, self.decay, self.memory = int(eval_freq), margin, decay, memory
         self.next_evaluation = self.eval_freq
         self.guide, self.weight = 0, 0.0  # the auxiliary that pulls pi_o on every state, and its weight beta
         self.returns: np.ndarray | None = None  # every component's return at the last evaluation, pi_o last
+        self.average_returns: np.ndarray | None = None  # their moving averages, which decide the lead
         self.evaluations = 0
         self.pulls = np.zeros(n_auxiliary, dtype=np.int64)  # per auxiliary, the evaluations that found it ahead
 
@@ -128,8 +137,14 @@ class EvaluatedGuide:
 
         :param coef: the largest weight ``beta`` (MRF passes its ``guide_coef``)
         """
-        own, best = returns[-1], int(np.argmax(returns[:-1]))
-        preference = (returns[best] - own) / max(abs(returns[best]), abs(own), 1e-6)
+        self.returns = np.asarray(returns, dtype=np.float64)
+        if self.average_returns is None:
+            self.average_returns = self.returns.copy()
+        else:
+            self.average_returns = self.memory * self.average_returns + (1.0 - self.memory) * self.returns
+        averages = self.average_returns
+        own, best = averages[-1], int(np.argmax(averages[:-1]))
+        preference = (averages[best] - own) / max(abs(averages[best]), abs(own), 1e-6)
         weight = float(guide_weight(th.tensor(preference), coef, self.margin))
         self.evaluations += 1
         if weight >= self.decay * self.weight:
@@ -137,7 +152,6 @@ class EvaluatedGuide:
             self.pulls[best] += weight > 0.0
         else:  # pi_o has caught up: the pull fades, so that Q_o learns what pi_o now does before SAC's loss moves it
             self.weight *= self.decay
-        self.returns = np.asarray(returns, dtype=np.float64)
         self.next_evaluation = num_timesteps + self.eval_freq
 
     def pull_shares(self) -> np.ndarray:
