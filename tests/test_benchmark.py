@@ -30,6 +30,8 @@ from sb3_mrf.benchmark.methods import (
     NOVELTY_METHOD,
     PAPER_FORM,
     SUITES,
+    SUMMED_METHODS,
+    SUMMED_ONLY_ACTING_METHOD,
     SUMMED_ONLY_AVERAGED_METHOD,
     SUMMED_ONLY_METHOD,
     SUMMED_TERM_METHOD,
@@ -545,13 +547,15 @@ def test_the_summed_term_method_is_the_recommended_set_with_the_sum_of_the_entry
     for _ in range(30):
         _, reward, *_, info = env.step(env.action_space.sample())
         assert reward + info[SHAPING_INFO_KEY][-1] == pytest.approx(info["dense_reward"], abs=1e-4)
-    # The averaged variant is the summed-only method with the evaluated guide's moving average, and nothing else
+    # Each variant is the summed-only method with one option more
     only = make_run_spec("LunarLanderContinuousSparse-v3", SUMMED_ONLY_METHOD, 0, "small", "out").hyperparams
-    averaged = make_run_spec("LunarLanderContinuousSparse-v3", SUMMED_ONLY_AVERAGED_METHOD, 0, "small", "out")
-    assert averaged.hyperparams.pop("guide_eval_memory") == 0.8
-    assert {key: value for key, value in averaged.hyperparams.items() if key != "callback"} == {
-        key: value for key, value in only.items() if key != "callback"
-    }
+    variants = {SUMMED_ONLY_AVERAGED_METHOD: "guide_eval_memory", SUMMED_ONLY_ACTING_METHOD: "behaviour_kwargs"}
+    for method, option in variants.items():
+        variant = make_run_spec("LunarLanderContinuousSparse-v3", method, 0, "small", "out").hyperparams
+        assert variant.pop(option) == SUMMED_METHODS[method][option]
+        assert {key: value for key, value in variant.items() if key != "callback"} == {
+            key: value for key, value in only.items() if key != "callback"
+        }
     # Entries with their own wrappers keep them, the sum of their terms after them (here in their place)
     spec = make_run_spec("MountainCarContinuous-v0", SUMMED_ONLY_METHOD, 0, "small", "out")
     assert spec.hyperparams["env_wrapper"] == [

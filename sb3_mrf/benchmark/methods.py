@@ -131,10 +131,14 @@ SUMMED_ONLY_METHOD = "mrf_transfer_eval_summed_only"
 # 0.8: about the last 5, 10 episodes): where a policy lands on some episodes only, 2 episodes' returns swing by more
 # than the lead, and one evaluation that finds none halves the pull.
 SUMMED_ONLY_AVERAGED_METHOD = "mrf_transfer_eval_summed_avg"
+# The summed-only method with the auxiliary acting 90% of the segments throughout (no annealing): summed shaping's
+# learner acts about as often as in sac_rs, where it shares the acting with pi_o otherwise.
+SUMMED_ONLY_ACTING_METHOD = "mrf_transfer_eval_summed_acting"
 SUMMED_METHODS = {
     SUMMED_TERM_METHOD: {"keep_terms": True},
     SUMMED_ONLY_METHOD: {"keep_terms": False},
     SUMMED_ONLY_AVERAGED_METHOD: {"keep_terms": False, "guide_eval_memory": 0.8},
+    SUMMED_ONLY_ACTING_METHOD: {"keep_terms": False, "behaviour_kwargs": {"initial_share": 0.9, "final_share": 0.9}},
 }
 # What answers "does transfer beat the baselines": the three SAC baselines, the paper, and the candidates for the
 # default: both mechanisms with the episode-return bound, with auxiliaries acting to the episode's end, that with
