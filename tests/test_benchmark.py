@@ -34,6 +34,7 @@ from sb3_mrf.benchmark.methods import (
     SUMMED_ONLY_ACTING_METHOD,
     SUMMED_ONLY_AVERAGED_METHOD,
     SUMMED_ONLY_METHOD,
+    SUMMED_ONLY_SMALL_NETS_METHOD,
     SUMMED_TERM_METHOD,
     TRANSFER_METHODS,
     TWO_CRITICS_METHOD,
@@ -549,7 +550,11 @@ def test_the_summed_term_method_is_the_recommended_set_with_the_sum_of_the_entry
         assert reward + info[SHAPING_INFO_KEY][-1] == pytest.approx(info["dense_reward"], abs=1e-4)
     # Each variant is the summed-only method with one option more
     only = make_run_spec("LunarLanderContinuousSparse-v3", SUMMED_ONLY_METHOD, 0, "small", "out").hyperparams
-    variants = {SUMMED_ONLY_AVERAGED_METHOD: "guide_eval_memory", SUMMED_ONLY_ACTING_METHOD: "behaviour_kwargs"}
+    variants = {
+        SUMMED_ONLY_AVERAGED_METHOD: "guide_eval_memory",
+        SUMMED_ONLY_ACTING_METHOD: "behaviour_kwargs",
+        SUMMED_ONLY_SMALL_NETS_METHOD: "policy_kwargs",
+    }
     for method, option in variants.items():
         variant = make_run_spec("LunarLanderContinuousSparse-v3", method, 0, "small", "out").hyperparams
         assert variant.pop(option) == SUMMED_METHODS[method][option]

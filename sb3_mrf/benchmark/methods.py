@@ -134,11 +134,15 @@ SUMMED_ONLY_AVERAGED_METHOD = "mrf_transfer_eval_summed_avg"
 # The summed-only method with the auxiliary acting 90% of the segments throughout (no annealing): summed shaping's
 # learner acts about as often as in sac_rs, where it shares the acting with pi_o otherwise.
 SUMMED_ONLY_ACTING_METHOD = "mrf_transfer_eval_summed_acting"
+# The summed-only method with [64, 64] nets, the Lunar entry's before it went back to SAC's [256, 256]: there pi_o
+# landed on 2 of 3 seeds (results/lunar_50k), at [256, 256] on none (results/lunar_50k_256).
+SUMMED_ONLY_SMALL_NETS_METHOD = "mrf_transfer_eval_summed_only_64"
 SUMMED_METHODS = {
     SUMMED_TERM_METHOD: {"keep_terms": True},
     SUMMED_ONLY_METHOD: {"keep_terms": False},
     SUMMED_ONLY_AVERAGED_METHOD: {"keep_terms": False, "guide_eval_memory": 0.8},
     SUMMED_ONLY_ACTING_METHOD: {"keep_terms": False, "behaviour_kwargs": {"initial_share": 0.9, "final_share": 0.9}},
+    SUMMED_ONLY_SMALL_NETS_METHOD: {"keep_terms": False, "policy_kwargs": {"net_arch": [64, 64]}},
 }
 # What answers "does transfer beat the baselines": the three SAC baselines, the paper, and the candidates for the
 # default: both mechanisms with the episode-return bound, with auxiliaries acting to the episode's end, that with
