@@ -507,6 +507,22 @@ def test_transfer_sets_the_options_left_at_none_and_an_explicit_one_wins():
     assert MRF("MlpPolicy", "RandomWalk-v0", transfer="paper", kl_coef=100.0).kl_coef == 100.0
 
 
+def test_with_no_auxiliary_the_default_has_no_episode_return_bound_and_a_named_one_stays():
+    # n = 0 is SAC under the default too: the replay buffer then samples no episode returns to raise Q_o's targets
+    def sampled_returns(model: MRF) -> th.Tensor | None:
+        model.learn(200)  # CartPole's random episodes end at a terminal state within these steps
+        return model.replay_buffer.sample(32).episode_returns
+
+    plain = MRF("MlpPolicy", ShapingRewardWrapper(gym.make("CartPole-v1"), {}), seed=0, **TINY)
+    assert plain.n_auxiliary == 0 and plain.episode_return_bound is False
+    assert sampled_returns(plain) is None
+    named = MRF(
+        "MlpPolicy", ShapingRewardWrapper(gym.make("CartPole-v1"), {}), episode_return_bound=True, seed=0, **TINY
+    )
+    assert named.episode_return_bound is True
+    assert th.isfinite(sampled_returns(named)).any()
+
+
 def test_scheduled_behaviour_acts_with_auxiliaries_and_predict_with_pi_o_only(tmp_path):
     env = gym.make("RandomWalk-v0")
     model = MRF(

@@ -251,7 +251,8 @@ class MRF(OffPolicyAlgorithm):
         what an auxiliary policy reaches (beyond the paper, see ``docs/mrf.md``, "Transfer")
     :param episode_return_bound: raise the target critic's Eq. 6 target to the discounted return on ``r_o`` that the
         stored episode collected from that step, where the episode ended at a terminal state (beyond the paper:
-        the lower bound of self-imitation learning, see ``docs/mrf.md``, "Transfer"); None: by ``transfer``
+        the lower bound of self-imitation learning, see ``docs/mrf.md``, "Transfer"); None: by ``transfer``, and off
+        with no auxiliary component, so that MRF with ``n = 0`` is SAC
     :param original_reward_auxiliary: add one auxiliary component with ``f = 0`` (a second learner of ``r_o``,
         paper Sec. 4.2) that ``pi_o`` can polarise onto
     :param critic_diversity_coef: ``eta`` of EDAC's ensemble-diversity term (An et al. 2021) in the critic
@@ -446,6 +447,10 @@ class MRF(OffPolicyAlgorithm):
         self.log_ent_coef: th.Tensor | None = None
         self.ent_coef_optimizer: th.optim.Adam | None = None
         self.shaping_names: tuple[str, ...] | None = read_shaping_names(self.env) if self.env is not None else None
+        if chosen["episode_return_bound"] is None and self.shaping_names is not None and self.n_auxiliary == 0:
+            # The default bound is a transfer mechanism, with nothing to transfer here: MRF with n = 0 stays SAC, as
+            # the schedule and the evaluated guide do (asked for by name, the bound is kept: self-imitation on r_o)
+            self.episode_return_bound = False
         # Per-component diagnostics of the last `train` call, read by LambdaLoggerCallback and the shaping report.
         self.fusion_stats: dict[str, np.ndarray] = {}
         # Each component's last evaluated return on r_o, by name (LambdaLoggerCallback), for the shaping report.
