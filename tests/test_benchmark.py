@@ -27,6 +27,7 @@ from sb3_mrf.benchmark.aggregation import (
 from sb3_mrf.benchmark.methods import (
     ENVS,
     MRF_METHODS,
+    MRF_SUMMED_SAC_METHOD,
     NOVELTY_METHOD,
     PAPER_FORM,
     SUITES,
@@ -125,6 +126,11 @@ def test_methods_map_to_the_shipped_configs():
         "sb3_mrf.wrappers.SummedShapingWrapper",
         "sb3_mrf.wrappers.EmptyShapingWrapper",
     ]
+    # and on Box actions too, beside SB3's: mrf_n0_rs is sac_rs inside MRF
+    mrf_summed_sac = make_run_spec("LunarLanderContinuousSparse-v3", MRF_SUMMED_SAC_METHOD, 0, "small", "out")
+    assert (mrf_summed_sac.algo, os.path.basename(mrf_summed_sac.conf)) == ("mrf", "mrf.yml")
+    assert mrf_summed_sac.hyperparams["env_wrapper"] == discrete_sac.hyperparams["env_wrapper"]
+    assert mrf_summed_sac.hyperparams["original_reward_auxiliary"] is False
     box_sac = make_run_spec("MountainCarContinuousShaped-v1", "sac_pbrs", 0, "small", "out")
     assert (box_sac.algo, os.path.basename(box_sac.conf)) == ("sac", "sac_potential.yml")
     assert make_run_spec("RandomWalk-v0", "mrf", 0, "small", "out").hyperparams["reg_coef"] == 0.0

@@ -137,6 +137,10 @@ SUMMED_ONLY_ACTING_METHOD = "mrf_transfer_eval_summed_acting"
 # The summed-only method with [64, 64] nets, the Lunar entry's before it went back to SAC's [256, 256]: there pi_o
 # landed on 2 of 3 seeds (results/lunar_50k), at [256, 256] on none (results/lunar_50k_256).
 SUMMED_ONLY_SMALL_NETS_METHOD = "mrf_transfer_eval_summed_only_64"
+# sac_rs as the Discrete envs run it, on any env: MRF with n = 0 on r_o + sum_i f_i, SAC inside MRF's own networks and
+# update. Beside sac_rs (SB3's SAC) it tells whether MRF's SAC learns what SB3's does over a whole run: on Lunar Lander
+# the summed policy inside MRF landed on 2 of 12 runs at [256, 256], sac_rs on every seed.
+MRF_SUMMED_SAC_METHOD = "mrf_n0_rs"
 SUMMED_METHODS = {
     SUMMED_TERM_METHOD: {"keep_terms": True},
     SUMMED_ONLY_METHOD: {"keep_terms": False},
@@ -217,6 +221,7 @@ ENVS: dict[str, EnvSetup] = {
             *MRF_METHODS,
             *TRANSFER_METHODS,
             *SUMMED_METHODS,
+            MRF_SUMMED_SAC_METHOD,
             "tqc",
         ),
         dense_return=True,
@@ -256,6 +261,7 @@ ALL_METHODS = (
     *TRANSFER_METHODS,
     TWO_CRITICS_METHOD,
     *SUMMED_METHODS,
+    MRF_SUMMED_SAC_METHOD,
     *HUNGRY_THIRSTY_LISTS,
     "dqn",
     "sac_gsde",
@@ -317,6 +323,7 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
       on Box actions. On Discrete actions (no SB3 SAC), MRF with n = 0 (discrete SAC, the paper's MRF_0)
       from ``mrf.yml``'s entry, its shaping set emptied by ``EmptyShapingWrapper`` after, for ``sac_rs``,
       summing it into the reward, or, for ``sac_pbrs``, adding the env's potential-based term.
+    - ``mrf_n0_rs``: that MRF with n = 0 on the summed reward, on any env (Box too): ``sac_rs`` inside MRF.
     - ``sac_novelty``: as ``sac`` with the novelty term of ``mrf.yml``'s entry summed into the reward
       (``novelty_bonus_wrappers``; Hungry-Thirsty and the paper's Mountain Car).
     - ``mrf``: ``mrf.yml`` with ``reg_coef 0`` (the paper's basic MRF), raw-Q fusion.
@@ -331,7 +338,8 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
       the entry's EDAC ensemble of 5 and its diversity term.
     - ``mrf_transfer_eval_summed`` (Lunar Lander's suite; defined on every env whose entry emits terms):
       ``mrf_transfer_eval`` with ``SummedShapingTerm`` after the entry's wrappers, the sum of its terms as one more;
-      ``mrf_transfer_eval_summed_only`` with the sum as the only term.
+      ``mrf_transfer_eval_summed_only`` with the sum as the only term, and its variants in ``SUMMED_METHODS`` with
+      one option more each (``_avg``, ``_acting``, ``_64``).
     - ``mrf_5`` (Hungry-Thirsty, Sec. 4.2): ``mrf.yml``'s entry in the paper's form with the paper's MRF_5
       shaping list (``EnvSetup.component_lists``). The paper's MRF_7 is ``mrf_reg_adv``.
     - ``dqn``: SB3's DQN, ``hyperparams/dqn_original.yml`` (discrete envs).
@@ -369,9 +377,9 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         spec.algo, spec.conf = "sac", config_path(sac_confs[method])
         if method == NOVELTY_METHOD:
             spec.hyperparams = {"env_wrapper": novelty_bonus_wrappers(env_id)}
-    elif method in sac_confs:
+    elif method in sac_confs or method == MRF_SUMMED_SAC_METHOD:
         wrappers: list[Any] = []
-        if method == "sac_rs":
+        if method in ("sac_rs", MRF_SUMMED_SAC_METHOD):
             wrappers.append("sb3_mrf.wrappers.SummedShapingWrapper")
         elif method == NOVELTY_METHOD:
             wrappers += novelty_bonus_wrappers(env_id)
