@@ -98,9 +98,9 @@ MountainCarContinuousShaped-v1:
 # From the zoo's SAC LunarLanderContinuous-v3, with [256, 256] nets (5 actor-critics to train). At [64, 64] a step
 # costs about SAC's at [256, 256], but SAC on summed shaping did not land in 50k steps at [64, 64] (2 seeds) where at
 # [256, 256] it did; the 50k runs of docs/results.md that used [64, 64] say so. On this env the sum of the terms as
-# the only term (env_wrapper: {sb3_mrf.wrappers.SummedShapingTerm: {keep_terms: False}}) landed on 2 of 3 seeds at
-# [64, 64]; at [256, 256] its policy landed, but pi_o ended below it and below summed shaping (3 seeds). Averaging
-# the evaluated guide's evidence, or letting that policy act nearly every step, did not help (docs/results.md).
+# the only term (env_wrapper: {sb3_mrf.wrappers.SummedShapingTerm: {keep_terms: False}}) landed on 3 of 5 seeds at
+# each of [64, 64] and [256, 256], ending at -60.5 and -106.4 against summed shaping's -52.1 (5 seeds): within its
+# spread, not ahead (docs/results.md).
 LunarLanderContinuousSparse-v3:
   n_timesteps: !!float 5e5
   policy: 'MlpPolicy'
