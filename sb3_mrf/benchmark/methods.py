@@ -134,12 +134,12 @@ SUMMED_ONLY_AVERAGED_METHOD = "mrf_transfer_eval_summed_avg"
 # The summed-only method with the auxiliary acting 90% of the segments throughout (no annealing): summed shaping's
 # learner acts about as often as in sac_rs, where it shares the acting with pi_o otherwise.
 SUMMED_ONLY_ACTING_METHOD = "mrf_transfer_eval_summed_acting"
-# The summed-only method with [64, 64] nets, the Lunar entry's before it went back to SAC's [256, 256]: there pi_o
-# landed on 2 of 3 seeds (results/lunar_50k), at [256, 256] on none (results/lunar_50k_256).
+# The summed-only method with [64, 64] nets, the Lunar entry's before it went back to SAC's [256, 256]: at 50k steps
+# pi_o ended above -100 on 3 of 5 seeds, at [256, 256] on 2 of 5 (results/lunar_50k_s5).
 SUMMED_ONLY_SMALL_NETS_METHOD = "mrf_transfer_eval_summed_only_64"
 # sac_rs as the Discrete envs run it, on any env: MRF with n = 0 on r_o + sum_i f_i, SAC inside MRF's own networks and
-# update. Beside sac_rs (SB3's SAC) it tells whether MRF's SAC learns what SB3's does over a whole run: on Lunar Lander
-# the summed policy inside MRF landed on 2 of 12 runs at [256, 256], sac_rs on every seed.
+# update. Beside sac_rs (SB3's SAC) it tells whether MRF's SAC learns what SB3's does over a whole run (on Lunar
+# Lander, within its spread at 4 seeds: results/lunar_50k_s5).
 MRF_SUMMED_SAC_METHOD = "mrf_n0_rs"
 SUMMED_METHODS = {
     SUMMED_TERM_METHOD: {"keep_terms": True},
