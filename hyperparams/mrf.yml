@@ -100,7 +100,7 @@ MountainCarContinuousShaped-v1:
 # [256, 256] it did; the 50k runs of docs/results.md that used [64, 64] say so. On this env the sum of the terms as
 # the only term (env_wrapper: {sb3_mrf.wrappers.SummedShapingTerm: {keep_terms: False}}) landed on 3 of 5 seeds at
 # each of [64, 64] and [256, 256], ending at -60.5 and -106.4 against summed shaping's -52.1 (5 seeds): within its
-# spread, not ahead (docs/results.md).
+# spread, not ahead. Over 10 seeds at [64, 64]: -123.3 against -130.1, level, with a lower AUC (docs/results.md).
 LunarLanderContinuousSparse-v3:
   n_timesteps: !!float 5e5
   policy: 'MlpPolicy'

@@ -135,7 +135,8 @@ SUMMED_ONLY_AVERAGED_METHOD = "mrf_transfer_eval_summed_avg"
 # learner acts about as often as in sac_rs, where it shares the acting with pi_o otherwise.
 SUMMED_ONLY_ACTING_METHOD = "mrf_transfer_eval_summed_acting"
 # The summed-only method with [64, 64] nets, the Lunar entry's before it went back to SAC's [256, 256]: at 50k steps
-# pi_o ended above -100 on 3 of 5 seeds, at [256, 256] on 2 of 5 (results/lunar_50k_s5).
+# pi_o ended above -100 on 3 of 5 seeds, at [256, 256] on 2 of 5 (results/lunar_50k_s5); over 10 seeds level with
+# sac_rs, 4 of 10 each (results/lunar_50k_s10).
 SUMMED_ONLY_SMALL_NETS_METHOD = "mrf_transfer_eval_summed_only_64"
 # sac_rs as the Discrete envs run it, on any env: MRF with n = 0 on r_o + sum_i f_i, SAC inside MRF's own networks and
 # update. Beside sac_rs (SB3's SAC) it tells whether MRF's SAC learns what SB3's does over a whole run (on Lunar
