@@ -10,6 +10,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from rl_zoo3.utils import get_wrapper_class
 from scipy import stats
 from stable_baselines3 import DQN
 from stable_baselines3.common.env_util import make_vec_env
@@ -131,6 +132,11 @@ def test_methods_map_to_the_shipped_configs():
     assert (mrf_summed_sac.algo, os.path.basename(mrf_summed_sac.conf)) == ("mrf", "mrf.yml")
     assert mrf_summed_sac.hyperparams["env_wrapper"] == discrete_sac.hyperparams["env_wrapper"]
     assert mrf_summed_sac.hyperparams["original_reward_auxiliary"] is False
+    # with SB3's summed shaping's nets, where MRF's entry has its own; on Discrete envs the entry's, as sac_rs
+    sb3_summed_sac = make_run_spec("LunarLanderContinuousSparse-v3", "sac_rs", 0, "small", "out")
+    sb3_nets = read_zoo_entry(sb3_summed_sac.conf, "LunarLanderContinuousSparse-v3")["policy_kwargs"]
+    assert mrf_summed_sac.hyperparams["policy_kwargs"] == sb3_nets == "dict(net_arch=[256, 256])"
+    assert "policy_kwargs" not in make_run_spec("RandomWalk-v0", MRF_SUMMED_SAC_METHOD, 0, "small", "out").hyperparams
     box_sac = make_run_spec("MountainCarContinuousShaped-v1", "sac_pbrs", 0, "small", "out")
     assert (box_sac.algo, os.path.basename(box_sac.conf)) == ("sac", "sac_potential.yml")
     assert make_run_spec("RandomWalk-v0", "mrf", 0, "small", "out").hyperparams["reg_coef"] == 0.0
@@ -573,6 +579,25 @@ def test_the_summed_term_method_is_the_recommended_set_with_the_sum_of_the_entry
         "sb3_mrf.shaping_sets.MountainCarContinuousShaping",
         {"sb3_mrf.wrappers.SummedShapingTerm": {"keep_terms": False}},
     ]
+
+
+def test_lunar_landers_entry_is_the_sum_as_the_only_term_and_the_papers_methods_keep_the_four_terms():
+    env_id = "LunarLanderContinuousSparse-v3"
+    default = make_run_spec(env_id, "mrf_transfer_eval", 0, "small", "out")
+    entry = read_zoo_entry(default.conf, env_id)
+    # MRF's default there is the ten-seed summed-only set at [64, 64], its two options in the yml, not overrides
+    small_nets = make_run_spec(env_id, SUMMED_ONLY_SMALL_NETS_METHOD, 0, "small", "out").hyperparams
+    assert entry["env_wrapper"] == small_nets.pop("env_wrapper")
+    assert entry["policy_kwargs"] == f"dict(net_arch={small_nets.pop('policy_kwargs')['net_arch']})"
+    assert {key: value for key, value in small_nets.items() if key != "callback"} == {
+        key: value for key, value in default.hyperparams.items() if key != "callback"
+    }
+    env = get_wrapper_class(entry)(gym.make(env_id))
+    assert env.get_wrapper_attr("shaping_names") == ("summed",)
+    for method in MRF_METHODS:
+        spec = make_run_spec(env_id, method, 0, "small", "out")
+        assert spec.hyperparams["env_wrapper"] is None, method
+    assert gym.make(env_id).get_wrapper_attr("shaping_names") == ("position", "velocity", "angle", "leg_contact")
 
 
 @pytest.mark.parametrize(

@@ -30,7 +30,8 @@ class EnvSetup:
         ``learning_starts`` where the yml's would take most of the small budget)
     :param paper_form_hyperparams: zoo overrides of the paper's methods (``MRF_METHODS``, ``PAPER_BOUND_METHOD``,
         ``component_lists``): the paper's own shaping list, where ``mrf.yml``'s entry adds a term beyond it (the
-        novelty terms of Hungry-Thirsty and the paper's Mountain Car; the transfer methods keep the entry's list), and
+        novelty terms of Hungry-Thirsty and the paper's Mountain Car) or sums its terms into one (Lunar Lander; the
+        transfer methods keep the entry's list), and
         the paper form's tuned ``kl_coef``, which the entries of the default (the recommended set) do not set
     :param component_lists: methods that run ``mrf.yml``'s own entry with another shaping list, each
         with the ``env_kwargs`` that select it (Hungry-Thirsty: the paper's MRF_5)
@@ -116,6 +117,7 @@ TRANSFER_METHODS: dict[str, dict[str, Any]] = {
 # SAC on r_o plus the novelty term of the env's mrf.yml entry, summed in: the exploration bonus without MRF, on the
 # envs whose entry adds one
 NOVELTY_METHOD = "sac_novelty"
+NOVELTY_WRAPPER = "sb3_mrf.shaping_sets.CountNoveltyShaping"
 # Hopper's entry trains EDAC's 5 critics per component with EDAC's diversity term (An et al. 2021), at 17-24x SAC's
 # wall time per step. This is the recommended set with SAC's 2 critics and no diversity term, the entry's net
 # otherwise: what the ensemble buys.
@@ -134,14 +136,15 @@ SUMMED_ONLY_AVERAGED_METHOD = "mrf_transfer_eval_summed_avg"
 # The summed-only method with the auxiliary acting 90% of the segments throughout (no annealing): summed shaping's
 # learner acts about as often as in sac_rs, where it shares the acting with pi_o otherwise.
 SUMMED_ONLY_ACTING_METHOD = "mrf_transfer_eval_summed_acting"
-# The summed-only method with [64, 64] nets, the Lunar entry's before it went back to SAC's [256, 256]: at 50k steps
-# pi_o ended above -100 on 3 of 5 seeds, at [256, 256] on 2 of 5 (results/lunar_50k_s5); over 10 seeds level with
-# sac_rs, 4 of 10 each (results/lunar_50k_s10).
+# The summed-only method with [64, 64] nets: at 50k steps pi_o ended above -100 on 3 of 5 seeds, at [256, 256] on 2 of
+# 5 (results/lunar_50k_s5); over 10 seeds level with sac_rs, 4 of 10 each (results/lunar_50k_s10). Since then it is
+# the Lunar entry, so there it runs what mrf_transfer_eval runs.
 SUMMED_ONLY_SMALL_NETS_METHOD = "mrf_transfer_eval_summed_only_64"
 # sac_rs as the Discrete envs run it, on any env: MRF with n = 0 on r_o + sum_i f_i, SAC inside MRF's own networks and
-# update. Beside sac_rs (SB3's SAC) it tells whether MRF's SAC learns what SB3's does over a whole run (on Lunar
-# Lander, within its spread at 4 seeds: results/lunar_50k_s5).
+# update. Beside sac_rs (SB3's SAC, whose nets it takes on Box envs) it tells whether MRF's SAC learns what SB3's does
+# over a whole run (on Lunar Lander, within its spread at 4 seeds: results/lunar_50k_s5).
 MRF_SUMMED_SAC_METHOD = "mrf_n0_rs"
+SUMMED_TERM_WRAPPER = "sb3_mrf.wrappers.SummedShapingTerm"
 SUMMED_METHODS = {
     SUMMED_TERM_METHOD: {"keep_terms": True},
     SUMMED_ONLY_METHOD: {"keep_terms": False},
@@ -227,6 +230,8 @@ ENVS: dict[str, EnvSetup] = {
         ),
         dense_return=True,
         small_hyperparams={"learning_starts": 2_000},
+        # the paper's four terms, where mrf.yml's entry ships their sum as the only term
+        paper_form_hyperparams={"env_wrapper": None},
     ),
     # gymnasium's Hopper reward; 2500 as the usual "hops well" level (provisional threshold).
     "HopperShaped-v5": EnvSetup(
@@ -392,6 +397,9 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         wrappers.append("sb3_mrf.wrappers.EmptyShapingWrapper")
         # n = 0 with nothing added: the yml's f = 0 auxiliary would make it MRF with m = 1, not SAC
         spec.hyperparams = {"env_wrapper": wrappers, "callback": [diagnostics], "original_reward_auxiliary": False}
+        if method == MRF_SUMMED_SAC_METHOD and not setup.discrete:
+            summed_sac = read_zoo_entry(config_path(sac_confs["sac_rs"]), env_id)
+            spec.hyperparams["policy_kwargs"] = summed_sac["policy_kwargs"]
     elif method in (*MRF_METHODS, PAPER_BOUND_METHOD):
         entry = read_zoo_entry(spec.conf, env_id)
         reg_coef = 0.0 if method == "mrf" else float(entry.get("reg_coef", 1.0))
@@ -409,13 +417,15 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         spec.hyperparams = {**recommended, **TWO_CRITICS_HYPERPARAMS, "kl_coef": 1.0, "callback": [diagnostics]}
     elif method in SUMMED_METHODS:
         options = dict(SUMMED_METHODS[method])
-        summed = {"sb3_mrf.wrappers.SummedShapingTerm": {"keep_terms": options.pop("keep_terms")}}
+        summed = {SUMMED_TERM_WRAPPER: {"keep_terms": options.pop("keep_terms")}}
+        # the sum of the env's own terms, not of a sum the entry ships (Lunar Lander's)
+        term_wrappers = [wrapper for wrapper in entry_wrappers(env_id) if wrapper_name(wrapper) != SUMMED_TERM_WRAPPER]
         spec.hyperparams = {
             **TRANSFER_METHODS["mrf_transfer_eval"],
             **options,
             "kl_coef": 1.0,
             "callback": [diagnostics],
-            "env_wrapper": [*entry_wrappers(env_id), summed],
+            "env_wrapper": [*term_wrappers, summed],
         }
     elif method in setup.component_lists:
         spec.hyperparams = {"env_kwargs": setup.component_lists[method], "callback": [diagnostics]}
@@ -463,7 +473,7 @@ def novelty_bonus_wrappers(env_id: str) -> list[Any]:
     The ``env_wrapper`` list of ``sac_novelty``: the env's shaping dropped, then the novelty term of its ``mrf.yml``
     entry added and summed into the reward. The zoo's ``Monitor`` sits below, so evaluations still score ``r_o``.
     """
-    novelty = [wrapper for wrapper in entry_wrappers(env_id) if "CountNoveltyShaping" in str(wrapper)]
+    novelty = [wrapper for wrapper in entry_wrappers(env_id) if wrapper_name(wrapper) == NOVELTY_WRAPPER]
     if not novelty:
         raise ValueError(f"{NOVELTY_METHOD} adds the novelty term of mrf.yml's entry, and {env_id}'s adds none")
     return ["sb3_mrf.wrappers.EmptyShapingWrapper", *novelty, "sb3_mrf.wrappers.SummedShapingWrapper"]
@@ -473,6 +483,11 @@ def entry_wrappers(env_id: str) -> list[Any]:
     """The ``env_wrapper`` list of the env's ``mrf.yml`` entry (the zoo takes one wrapper or a list; none: empty)."""
     wrappers = read_zoo_entry(config_path("mrf.yml"), env_id).get("env_wrapper") or []
     return [wrappers] if isinstance(wrappers, str | dict) else list(wrappers)
+
+
+def wrapper_name(wrapper: str | dict[str, Any]) -> str:
+    """The dotted path of one ``env_wrapper`` item: a path, or a one-key dict of a path and its kwargs."""
+    return wrapper if isinstance(wrapper, str) else next(iter(wrapper))
 
 
 def read_zoo_entry(path: str, env_id: str) -> dict[str, Any]:
