@@ -31,8 +31,8 @@ class EnvSetup:
     :param paper_form_hyperparams: zoo overrides of the paper's methods (``MRF_METHODS``, ``PAPER_BOUND_METHOD``,
         ``component_lists``): the paper's own shaping list, where ``mrf.yml``'s entry adds a term beyond it (the
         novelty terms of Hungry-Thirsty and the paper's Mountain Car) or sums its terms into one (Lunar Lander; the
-        transfer methods keep the entry's list), and
-        the paper form's tuned ``kl_coef``, which the entries of the default (the recommended set) do not set
+        transfer methods keep the entry's list), and the paper form's tuned ``kl_coef``, which the entries of the
+        default (the recommended set) do not set
     :param component_lists: methods that run ``mrf.yml``'s own entry with another shaping list, each
         with the ``env_kwargs`` that select it (Hungry-Thirsty: the paper's MRF_5)
     """
