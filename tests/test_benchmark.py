@@ -38,6 +38,7 @@ from sb3_mrf.benchmark.methods import (
     SUMMED_ONLY_METHOD,
     SUMMED_ONLY_SMALL_NETS_METHOD,
     SUMMED_TERM_METHOD,
+    SUMMED_TWICE_METHOD,
     TRANSFER_METHODS,
     TWO_CRITICS_METHOD,
     RunSpec,
@@ -573,6 +574,15 @@ def test_the_summed_term_method_is_the_recommended_set_with_the_sum_of_the_entry
         assert {key: value for key, value in variant.items() if key != "callback"} == {
             key: value for key, value in only.items() if key != "callback"
         }
+    # The second copy is the same reward under another name: two learners of summed shaping's reward
+    twice = make_run_spec("LunarLanderContinuousSparse-v3", SUMMED_TWICE_METHOD, 0, "small", "out").hyperparams
+    assert twice["env_wrapper"][0] == only["env_wrapper"][0]
+    twice_env = get_wrapper_class(twice)(gym.make("LunarLanderContinuousSparse-v3"))
+    assert twice_env.get_wrapper_attr("shaping_names") == ("summed", "summed_2")
+    twice_env.reset(seed=0)
+    for _ in range(30):
+        *_, info = twice_env.step(twice_env.action_space.sample())
+        assert info[SHAPING_INFO_KEY][0] == info[SHAPING_INFO_KEY][1]
     # Entries with their own wrappers keep them, the sum of their terms after them (here in their place)
     spec = make_run_spec("MountainCarContinuous-v0", SUMMED_ONLY_METHOD, 0, "small", "out")
     assert spec.hyperparams["env_wrapper"] == [

@@ -140,6 +140,10 @@ SUMMED_ONLY_ACTING_METHOD = "mrf_transfer_eval_summed_acting"
 # 5 (results/lunar_50k_s5); over 10 seeds level with sac_rs, 4 of 10 each (results/lunar_50k_s10). Since then it is
 # the Lunar entry, so there it runs what mrf_transfer_eval runs.
 SUMMED_ONLY_SMALL_NETS_METHOD = "mrf_transfer_eval_summed_only_64"
+# That with a second copy of the sum: two auxiliaries learn summed shaping's reward from their own initialisations and
+# act in turn, filling one buffer. Each seed of summed shaping lands or hovers by 50k steps; two learners are two
+# chances, and a landing either finds reaches the other and Q_o through the buffer.
+SUMMED_TWICE_METHOD = "mrf_transfer_eval_summed_twice"
 # sac_rs as the Discrete envs run it, on any env: MRF with n = 0 on r_o + sum_i f_i, SAC inside MRF's own networks and
 # update. Beside sac_rs (SB3's SAC, whose nets it takes on Box envs) it tells whether MRF's SAC learns what SB3's does
 # over a whole run (on Lunar Lander, within its spread at 4 seeds: results/lunar_50k_s5).
@@ -151,6 +155,7 @@ SUMMED_METHODS = {
     SUMMED_ONLY_AVERAGED_METHOD: {"keep_terms": False, "guide_eval_memory": 0.8},
     SUMMED_ONLY_ACTING_METHOD: {"keep_terms": False, "behaviour_kwargs": {"initial_share": 0.9, "final_share": 0.9}},
     SUMMED_ONLY_SMALL_NETS_METHOD: {"keep_terms": False, "policy_kwargs": {"net_arch": [64, 64]}},
+    SUMMED_TWICE_METHOD: {"keep_terms": False, "policy_kwargs": {"net_arch": [64, 64]}, "second_copy": True},
 }
 # What answers "does transfer beat the baselines": the three SAC baselines, the paper, and the candidates for the
 # default: both mechanisms with the episode-return bound, with auxiliaries acting to the episode's end, that with
@@ -345,7 +350,7 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
     - ``mrf_transfer_eval_summed`` (Lunar Lander's suite; defined on every env whose entry emits terms):
       ``mrf_transfer_eval`` with ``SummedShapingTerm`` after the entry's wrappers, the sum of its terms as one more;
       ``mrf_transfer_eval_summed_only`` with the sum as the only term, and its variants in ``SUMMED_METHODS`` with
-      one option more each (``_avg``, ``_acting``, ``_64``).
+      one option more each (``_avg``, ``_acting``, ``_64``; ``_twice``: that at [64, 64] with a second copy of the sum).
     - ``mrf_5`` (Hungry-Thirsty, Sec. 4.2): ``mrf.yml``'s entry in the paper's form with the paper's MRF_5
       shaping list (``EnvSetup.component_lists``). The paper's MRF_7 is ``mrf_reg_adv``.
     - ``dqn``: SB3's DQN, ``hyperparams/dqn_original.yml`` (discrete envs).
@@ -417,7 +422,10 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         spec.hyperparams = {**recommended, **TWO_CRITICS_HYPERPARAMS, "kl_coef": 1.0, "callback": [diagnostics]}
     elif method in SUMMED_METHODS:
         options = dict(SUMMED_METHODS[method])
-        summed = {SUMMED_TERM_WRAPPER: {"keep_terms": options.pop("keep_terms")}}
+        summed = [{SUMMED_TERM_WRAPPER: {"keep_terms": options.pop("keep_terms")}}]
+        if options.pop("second_copy", False):
+            # the sum of the one summed term, appended: the same reward again
+            summed.append({SUMMED_TERM_WRAPPER: {"name": "summed_2"}})
         # the sum of the env's own terms, not of a sum the entry ships (Lunar Lander's)
         term_wrappers = [wrapper for wrapper in entry_wrappers(env_id) if wrapper_name(wrapper) != SUMMED_TERM_WRAPPER]
         spec.hyperparams = {
@@ -425,7 +433,7 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
             **options,
             "kl_coef": 1.0,
             "callback": [diagnostics],
-            "env_wrapper": [*term_wrappers, summed],
+            "env_wrapper": [*term_wrappers, *summed],
         }
     elif method in setup.component_lists:
         spec.hyperparams = {"env_kwargs": setup.component_lists[method], "callback": [diagnostics]}
