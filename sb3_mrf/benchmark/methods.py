@@ -142,7 +142,8 @@ SUMMED_ONLY_ACTING_METHOD = "mrf_transfer_eval_summed_acting"
 SUMMED_ONLY_SMALL_NETS_METHOD = "mrf_transfer_eval_summed_only_64"
 # That with a second copy of the sum: two auxiliaries learn summed shaping's reward from their own initialisations and
 # act in turn, filling one buffer. Each seed of summed shaping lands or hovers by 50k steps; two learners are two
-# chances, and a landing either finds reaches the other and Q_o through the buffer.
+# chances, and a landing either finds reaches the other and Q_o through the buffer. Measured worse than one copy
+# (results/lunar_50k_twice: each copy acts a quarter of the time, and neither learned to land).
 SUMMED_TWICE_METHOD = "mrf_transfer_eval_summed_twice"
 # sac_rs as the Discrete envs run it, on any env: MRF with n = 0 on r_o + sum_i f_i, SAC inside MRF's own networks and
 # update. Beside sac_rs (SB3's SAC, whose nets it takes on Box envs) it tells whether MRF's SAC learns what SB3's does
