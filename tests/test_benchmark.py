@@ -31,6 +31,7 @@ from sb3_mrf.benchmark.methods import (
     MRF_SUMMED_SAC_METHOD,
     NOVELTY_METHOD,
     PAPER_FORM,
+    SAC_LONG_HORIZON_METHOD,
     SUITES,
     SUMMED_METHODS,
     SUMMED_ONLY_ACTING_METHOD,
@@ -509,6 +510,15 @@ def test_each_transfer_method_is_a_valid_mrf_configuration(method):
     model = MRF("MlpPolicy", "RandomWalk-v0", policy_kwargs=dict(net_arch=[8]), **options)
     for key, value in TRANSFER_METHODS[method].items():
         assert getattr(model, key) == value, (method, key)
+
+
+@pytest.mark.parametrize("env_id", ["LunarLanderContinuousSparse-v3", "RandomWalk-v0"])
+def test_sac_long_is_sac_on_r_o_with_the_long_horizon_that_mrf_transfer_eval_long_gives_q_o(env_id):
+    sac, long = (make_run_spec(env_id, method, 0, "small", "out") for method in ("sac", SAC_LONG_HORIZON_METHOD))
+    assert (long.algo, long.conf) == (sac.algo, sac.conf)
+    assert long.hyperparams.pop("gamma") == 0.999 == TRANSFER_METHODS["mrf_transfer_eval_long"]["target_gamma"]
+    # the same run otherwise, up to the folders the callbacks log to
+    assert str(long.hyperparams).replace(SAC_LONG_HORIZON_METHOD, "sac") == str(sac.hyperparams)
 
 
 @pytest.mark.parametrize("env_id", ["MountainCarContinuousShaped-v1", "HungryThirsty-v0"])

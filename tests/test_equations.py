@@ -113,8 +113,9 @@ def squashed_sample(mean: th.Tensor, log_std: th.Tensor) -> tuple[th.Tensor, th.
 # --- Eq. 6: every component's critic target -------------------------------------------------------------------
 
 
-def test_discrete_critic_targets_are_r_o_plus_each_components_shaping_and_its_own_soft_bootstrap():
-    model = make_model(gym.make("RandomWalk-v0"), original_reward_auxiliary=True, gamma=0.9)
+@pytest.mark.parametrize("target_gamma", [None, 0.99])
+def test_discrete_critic_targets_are_r_o_plus_each_components_shaping_and_its_own_soft_bootstrap(target_gamma):
+    model = make_model(gym.make("RandomWalk-v0"), original_reward_auxiliary=True, gamma=0.9, target_gamma=target_gamma)
     ent_coef = set_temperatures(model, [0.5, 1.0, 2.0, 0.3, 0.7])
     move_target_critics(model)
     data = hand_built_batch(model)
@@ -131,7 +132,9 @@ def test_discrete_critic_targets_are_r_o_plus_each_components_shaping_and_its_ow
     for c, shaping in enumerate(shaping_of(model, data)):
         probs = next_log_probs[c].exp()
         soft_value = (probs * (next_q[c] - ent_coef[c] * next_log_probs[c])).sum(dim=-1)  # exact over a'
-        target = data.rewards[:, 0] + shaping + 0.9 * (1 - data.dones[:, 0]) * soft_value
+        is_target = model.component_names[c] == "target"
+        discount = target_gamma if is_target and target_gamma is not None else 0.9  # Q_o's own horizon, if set
+        target = data.rewards[:, 0] + shaping + discount * (1 - data.dones[:, 0]) * soft_value
         for k in range(model.policy.n_critics):
             taken = current_q[c, k].gather(-1, data.actions.long()).squeeze(-1)
             expected += 0.5 * (taken - target).pow(2).mean()

@@ -655,6 +655,11 @@ def test_an_unknown_target_bootstrap_is_refused():
         MRF("MlpPolicy", "RandomWalk-v0", target_bootstrap="max")
 
 
+def test_a_target_gamma_outside_0_to_1_is_refused():
+    with pytest.raises(ValueError, match=r"target_gamma must lie in \[0, 1\] \(None: gamma\), got 1.5"):
+        MRF("MlpPolicy", "RandomWalk-v0", target_gamma=1.5)
+
+
 @pytest.mark.parametrize("target_bootstrap", ["own", "best"])
 def test_learning_with_each_target_bootstrap_on_box_actions(target_bootstrap):
     env = ShapingRewardWrapper(gym.make("Pendulum-v1"), {"a": _zero, "b": _zero})
@@ -670,8 +675,13 @@ def test_the_episode_return_bound_raises_the_target_only_where_the_known_return_
     assert raised_fraction.item() == pytest.approx(0.5)
 
 
-def test_learning_with_the_episode_return_bound_keeps_random_walks_goal_returns_and_logs_the_raised_share(tmp_path):
-    model = MRF("MlpPolicy", "RandomWalk-v0", episode_return_bound=True, gamma=0.9, seed=0, **TINY)
+@pytest.mark.parametrize("discounts", [{"gamma": 0.9}, {"gamma": 0.5, "target_gamma": 0.9}])
+def test_learning_with_the_episode_return_bound_keeps_random_walks_goal_returns_and_logs_the_raised_share(
+    tmp_path, discounts
+):
+    # The returns are discounted by Q_o's gamma (target_gamma where set), as the segment returns are.
+    model = MRF("MlpPolicy", "RandomWalk-v0", episode_return_bound=True, seed=0, **discounts, **TINY)
+    assert model.behaviour_schedule.advantages.discount == 0.9
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(400, log_interval=1)
     buffer = model.replay_buffer

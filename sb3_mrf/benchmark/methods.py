@@ -114,6 +114,13 @@ TRANSFER_METHODS: dict[str, dict[str, Any]] = {
     # without them an auxiliary acts to its episode's end)
     "mrf_transfer_eval": {"transfer": "guided", **TRANSFER_DEFAULTS["guided"], "target_bootstrap": "own"},
 }
+# MRF's default with a longer horizon for Q_o alone (target_gamma), for a r_o that pays at the episode's end: on Lunar
+# Lander (sparse) gamma 0.99 values hovering to the time limit above a landing, 0.999 does not. sac_long is SAC on r_o
+# at that discount: whether the horizon alone does it.
+LONG_HORIZON_GAMMA = 0.999
+LONG_HORIZON_METHOD = "mrf_transfer_eval_long"
+TRANSFER_METHODS[LONG_HORIZON_METHOD] = {**TRANSFER_METHODS["mrf_transfer_eval"], "target_gamma": LONG_HORIZON_GAMMA}
+SAC_LONG_HORIZON_METHOD = "sac_long"
 # SAC on r_o plus the novelty term of the env's mrf.yml entry, summed in: the exploration bonus without MRF, on the
 # envs whose entry adds one
 NOVELTY_METHOD = "sac_novelty"
@@ -228,6 +235,7 @@ ENVS: dict[str, EnvSetup] = {
             "sac",
             "sac_rs",
             "sac_pbrs",
+            SAC_LONG_HORIZON_METHOD,
             *MRF_METHODS,
             *TRANSFER_METHODS,
             *SUMMED_METHODS,
@@ -268,6 +276,7 @@ ALL_METHODS = (
     "sac_rs",
     "sac_pbrs",
     NOVELTY_METHOD,
+    SAC_LONG_HORIZON_METHOD,
     *MRF_METHODS,
     PAPER_BOUND_METHOD,
     *TRANSFER_METHODS,
@@ -336,6 +345,7 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
       from ``mrf.yml``'s entry, its shaping set emptied by ``EmptyShapingWrapper`` after, for ``sac_rs``,
       summing it into the reward, or, for ``sac_pbrs``, adding the env's potential-based term.
     - ``mrf_n0_rs``: that MRF with n = 0 on the summed reward, on any env (Box too): ``sac_rs`` inside MRF.
+    - ``sac_long``: as ``sac`` with ``gamma`` 0.999 (``LONG_HORIZON_GAMMA``), the control of ``mrf_transfer_eval_long``.
     - ``sac_novelty``: as ``sac`` with the novelty term of ``mrf.yml``'s entry summed into the reward
       (``novelty_bonus_wrappers``; Hungry-Thirsty and the paper's Mountain Car).
     - ``mrf``: ``mrf.yml`` with ``reg_coef 0`` (the paper's basic MRF), raw-Q fusion.
@@ -345,7 +355,8 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
       another.
       These four run the paper's form (``PAPER_FORM``) with the env's ``paper_form_hyperparams``.
     - ``mrf_paper``, ``mrf_guided``, ``mrf_scheduled``, ``mrf_transfer``, ...: ``mrf.yml``'s entry with
-      ``kl_coef: 1`` and the transfer options of ``TRANSFER_METHODS``; ``mrf_transfer_eval`` is MRF's default.
+      ``kl_coef: 1`` and the transfer options of ``TRANSFER_METHODS``; ``mrf_transfer_eval`` is MRF's default, and
+      ``mrf_transfer_eval_long`` that with ``target_gamma`` 0.999.
     - ``mrf_transfer_eval_2q`` (Hopper): ``mrf_transfer_eval`` with SAC's 2 critics per component in place of
       the entry's EDAC ensemble of 5 and its diversity term.
     - ``mrf_transfer_eval_summed`` (Lunar Lander's suite; defined on every env whose entry emits terms):
@@ -384,6 +395,7 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         "sac_rs": "sac_shaping.yml",
         "sac_pbrs": "sac_potential.yml",
         NOVELTY_METHOD: "sac_original.yml",
+        SAC_LONG_HORIZON_METHOD: "sac_original.yml",
     }
     if method in sac_confs and not setup.discrete:
         spec.algo, spec.conf = "sac", config_path(sac_confs[method])
@@ -453,6 +465,8 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         spec.algo, spec.conf = "tqc", config_path("tqc_original.yml")
     else:
         raise ValueError(f"unknown method {method!r}, expected one of {ALL_METHODS}")
+    if method == SAC_LONG_HORIZON_METHOD:
+        spec.hyperparams["gamma"] = LONG_HORIZON_GAMMA
     if setup.dense_return:
         dense = {
             "sb3_mrf.callbacks.DenseReturnCallback": {

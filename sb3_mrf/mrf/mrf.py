@@ -245,7 +245,8 @@ class MRF(OffPolicyAlgorithm):
         rating (beyond the paper). ``predict`` always acts with ``pi_o``
     :param behaviour_kwargs: keyword arguments of ``sb3_mrf.mrf.transfer.BehaviourSchedule`` (``segment_length``,
         ``auxiliary_segment_length``, ``initial_share``, ``final_share``, ``anneal_fraction``, ``greedy_fraction``,
-        ``preferred_share``; its ``preference_margin`` defaults to ``guide_margin`` and its ``discount`` to ``gamma``)
+        ``preferred_share``; its ``preference_margin`` defaults to ``guide_margin`` and its ``discount`` to
+        ``target_gamma``)
     :param target_bootstrap: the target critic's bootstrap in Eq. 6: ``"own"``, SAC's ``pi_o``'s soft value, or
         ``"best"``, the best of that and ``Q_o`` at each auxiliary policy's mode, so that ``Q_o`` learns the value of
         what an auxiliary policy reaches (beyond the paper, see ``docs/mrf.md``, "Transfer")
@@ -253,6 +254,12 @@ class MRF(OffPolicyAlgorithm):
         stored episode collected from that step, where the episode ended at a terminal state (beyond the paper:
         the lower bound of self-imitation learning, see ``docs/mrf.md``, "Transfer"); None: by ``transfer``, and off
         with no auxiliary component, so that MRF with ``n = 0`` is SAC
+    :param target_gamma: the discount of the target critic ``Q_o`` alone, of its episode-return bound and of the
+        schedule's segment returns (None: ``gamma``). The auxiliaries' shaping rewards pay along the way, and the task's
+        own reward may pay only at the end: on Lunar Lander (sparse), ``gamma`` 0.99 values hovering to the time limit
+        (about -20 in fuel) above a landing 300 steps away (about +5), and 0.999 does not (beyond the paper, see
+        ``docs/mrf.md``, "Transfer"). The paper's Eq. 8 fuses ``Q_o`` with the auxiliaries' critics, which assumes one
+        discount: keep it at None with ``transfer="paper"``
     :param original_reward_auxiliary: add one auxiliary component with ``f = 0`` (a second learner of ``r_o``,
         paper Sec. 4.2) that ``pi_o`` can polarise onto
     :param critic_diversity_coef: ``eta`` of EDAC's ensemble-diversity term (An et al. 2021) in the critic
@@ -314,6 +321,7 @@ class MRF(OffPolicyAlgorithm):
         behaviour_kwargs: dict[str, Any] | None = None,
         target_bootstrap: str = "own",
         episode_return_bound: bool | None = None,
+        target_gamma: float | None = None,
         original_reward_auxiliary: bool = False,
         critic_diversity_coef: float = 0.0,
         stats_window_size: int = 100,
@@ -383,6 +391,8 @@ class MRF(OffPolicyAlgorithm):
             raise ValueError(
                 f"target_bootstrap must be one of {TARGET_BOOTSTRAPS} ('own' is SAC's, Eq. 6), got {target_bootstrap!r}"
             )
+        if target_gamma is not None and not 0.0 <= target_gamma <= 1.0:
+            raise ValueError(f"target_gamma must lie in [0, 1] (None: gamma), got {target_gamma!r}")
         if behaviour not in BEHAVIOURS:
             raise ValueError(f"behaviour must be one of {BEHAVIOURS} ('target': pi_o acts alone), got {behaviour!r}")
         # Before SB3's own check, which would suggest a MultiInputPolicy that MRF does not have.
@@ -439,6 +449,7 @@ class MRF(OffPolicyAlgorithm):
         self.behaviour_kwargs = dict(behaviour_kwargs or {})
         self.target_bootstrap = target_bootstrap
         self.episode_return_bound = episode_return_bound
+        self.target_gamma = gamma if target_gamma is None else target_gamma
         # Built by `_setup_model`; a loaded model keeps the ones it was saved with.
         self.behaviour_schedule: BehaviourSchedule | None = None
         self.evaluated_guide: EvaluatedGuide | None = None
@@ -531,7 +542,7 @@ class MRF(OffPolicyAlgorithm):
             self.replay_buffer_class = MultiRewardDictReplayBuffer if dict_observations else MultiRewardReplayBuffer
         self.replay_buffer_kwargs["n_shaping"] = len(self.shaping_names)
         if self.episode_return_bound:
-            self.replay_buffer_kwargs["return_discount"] = self.gamma
+            self.replay_buffer_kwargs["return_discount"] = self.target_gamma
         self.policy_kwargs["n_auxiliary"] = self.n_auxiliary
         super()._setup_model()
         self._create_aliases()
@@ -562,7 +573,7 @@ class MRF(OffPolicyAlgorithm):
                 self.n_envs,
                 self.n_auxiliary,
                 seed=int(np.random.randint(2**31)),
-                **{"preference_margin": self.guide_margin, "discount": self.gamma, **self.behaviour_kwargs},
+                **{"preference_margin": self.guide_margin, "discount": self.target_gamma, **self.behaviour_kwargs},
             )
         if self.guide_eval_freq > 0 and self.n_auxiliary > 0 and self.evaluated_guide is None:
             self.evaluated_guide = EvaluatedGuide(self.n_auxiliary, self.guide_eval_freq, memory=self.guide_eval_memory)
@@ -726,7 +737,8 @@ class MRF(OffPolicyAlgorithm):
         Eq. 6 for every component and ensemble member, in one batched pass, plus EDAC's diversity term.
 
         ``y_c = r_c + gamma (1 - d) (min_k Qbar_{c,k}(s', a') - alpha_c log pi_c(a'|s'))``, ``a' ~ pi_c(.|s')``;
-        ``d`` is termination only (time-limit truncations bootstrap, as in SB3). With ``target_bootstrap="best"``
+        ``d`` is termination only (time-limit truncations bootstrap, as in SB3). The target component's ``gamma`` is
+        ``target_gamma``. With ``target_bootstrap="best"``
         the target component bootstraps from the best of ``pi_o``'s soft value and ``Qbar_o`` at each auxiliary
         policy's mode (``_best_policy_bootstrap``).
 
@@ -743,7 +755,9 @@ class MRF(OffPolicyAlgorithm):
             next_soft_values, _, next_outputs = self._soft_state_values(next_features, self.critic_target, ent_coef)
             if self.target_bootstrap == "best" and self.n_auxiliary > 0:
                 next_soft_values[-1] = self._best_policy_bootstrap(next_features, next_outputs, next_soft_values[-1])
-            target_q = self._component_rewards(data) + (1 - data.dones.T) * self.gamma * next_soft_values  # [C, B]
+            discounts = next_soft_values.new_full((n_comp, 1), self.gamma)
+            discounts[-1] = self.target_gamma
+            target_q = self._component_rewards(data) + (1 - data.dones.T) * discounts * next_soft_values  # [C, B]
             logged: dict[str, th.Tensor] = {}
             if data.episode_returns is not None:
                 target_q[-1], logged["return_bound_fraction"] = self._episode_return_bound(
