@@ -563,6 +563,7 @@ def test_the_summed_term_method_is_the_recommended_set_with_the_sum_of_the_entry
     recommended = make_run_spec("LunarLanderContinuousSparse-v3", "mrf_transfer_eval", 0, "small", "out").hyperparams
     options = {key: value for key, value in spec.hyperparams.items() if key != "callback"}
     assert options.pop("env_wrapper") == [{"sb3_mrf.wrappers.SummedShapingTerm": {"keep_terms": True}}]
+    assert options.pop("target_gamma") is None  # Q_o at gamma, as measured, whatever the entry's
     assert options == {key: value for key, value in recommended.items() if key != "callback"}
     # The env writes r_o and its four terms; the sum of the terms is gymnasium's shaping: r_o + summed is its reward
     env = SummedShapingTerm(gym.make("LunarLanderContinuousSparse-v3"))
@@ -605,10 +606,13 @@ def test_lunar_landers_entry_is_the_sum_as_the_only_term_and_the_papers_methods_
     env_id = "LunarLanderContinuousSparse-v3"
     default = make_run_spec(env_id, "mrf_transfer_eval", 0, "small", "out")
     entry = read_zoo_entry(default.conf, env_id)
-    # MRF's default there is the ten-seed summed-only set at [64, 64], its two options in the yml, not overrides
+    # MRF's default there is the ten-seed summed-only set at [64, 64] with Q_o's long horizon, its three options in
+    # the yml, not overrides
     small_nets = make_run_spec(env_id, SUMMED_ONLY_SMALL_NETS_METHOD, 0, "small", "out").hyperparams
     assert entry["env_wrapper"] == small_nets.pop("env_wrapper")
     assert entry["policy_kwargs"] == f"dict(net_arch={small_nets.pop('policy_kwargs')['net_arch']})"
+    assert small_nets.pop("target_gamma") is None
+    assert entry["target_gamma"] == TRANSFER_METHODS["mrf_transfer_eval_long"]["target_gamma"] == 0.999
     assert {key: value for key, value in small_nets.items() if key != "callback"} == {
         key: value for key, value in default.hyperparams.items() if key != "callback"
     }
@@ -617,6 +621,9 @@ def test_lunar_landers_entry_is_the_sum_as_the_only_term_and_the_papers_methods_
     for method in MRF_METHODS:
         spec = make_run_spec(env_id, method, 0, "small", "out")
         assert spec.hyperparams["env_wrapper"] is None, method
+    # The paper's form, and SAC inside MRF (n = 0: Q_o is its one critic), keep Q_o at gamma
+    for method in (*MRF_METHODS, "mrf_paper", MRF_SUMMED_SAC_METHOD):
+        assert make_run_spec(env_id, method, 0, "small", "out").hyperparams["target_gamma"] is None, method
     assert gym.make(env_id).get_wrapper_attr("shaping_names") == ("position", "velocity", "angle", "leg_contact")
 
 

@@ -66,7 +66,8 @@ HUNGRY_THIRSTY_LISTS = {"mrf_5": {"distance_shaping": False}}
 # and pi_o is pulled towards an auxiliary whose return beats its own; its segments are the env entry's.
 # Each method spells out every transfer option, whatever MRF's defaults are (the recommended set since it became the
 # default; an auxiliary acts to its episode's end by default, and the methods that ran before that set 100 steps).
-PAPER_FORM = {"transfer": "paper", **TRANSFER_DEFAULTS["paper"], "target_bootstrap": "own"}
+# Q_o at gamma (target_gamma None) where an entry sets another (Lunar Lander's): Eq. 8 fuses the critics at one discount
+PAPER_FORM = {"transfer": "paper", **TRANSFER_DEFAULTS["paper"], "target_bootstrap": "own", "target_gamma": None}
 SHORT_SEGMENTS = {"behaviour_kwargs": {"auxiliary_segment_length": 100}}
 HELD_SEGMENTS = {"behaviour_kwargs": {"auxiliary_segment_length": 1000}}
 TRANSFER_METHODS: dict[str, dict[str, Any]] = {
@@ -115,8 +116,9 @@ TRANSFER_METHODS: dict[str, dict[str, Any]] = {
     "mrf_transfer_eval": {"transfer": "guided", **TRANSFER_DEFAULTS["guided"], "target_bootstrap": "own"},
 }
 # MRF's default with a longer horizon for Q_o alone (target_gamma), for a r_o that pays at the episode's end: on Lunar
-# Lander (sparse) gamma 0.99 values hovering to the time limit above a landing, 0.999 does not. sac_long is SAC on r_o
-# at that discount: whether the horizon alone does it.
+# Lander (sparse) gamma 0.99 values hovering to the time limit above a landing, 0.999 does not. Over 10 seeds at 50k it
+# ended at -111.7 (AUC -141.2) where the same set at gamma ended at -123.3 (AUC -152.8), so the Lunar entry ships it
+# (results/lunar_50k_long). sac_long is SAC on r_o at that discount: whether the horizon alone does it.
 LONG_HORIZON_GAMMA = 0.999
 LONG_HORIZON_METHOD = "mrf_transfer_eval_long"
 TRANSFER_METHODS[LONG_HORIZON_METHOD] = {**TRANSFER_METHODS["mrf_transfer_eval"], "target_gamma": LONG_HORIZON_GAMMA}
@@ -144,8 +146,8 @@ SUMMED_ONLY_AVERAGED_METHOD = "mrf_transfer_eval_summed_avg"
 # learner acts about as often as in sac_rs, where it shares the acting with pi_o otherwise.
 SUMMED_ONLY_ACTING_METHOD = "mrf_transfer_eval_summed_acting"
 # The summed-only method with [64, 64] nets: at 50k steps pi_o ended above -100 on 3 of 5 seeds, at [256, 256] on 2 of
-# 5 (results/lunar_50k_s5); over 10 seeds level with sac_rs, 4 of 10 each (results/lunar_50k_s10). Since then it is
-# the Lunar entry, so there it runs what mrf_transfer_eval runs.
+# 5 (results/lunar_50k_s5); over 10 seeds level with sac_rs, 4 of 10 each (results/lunar_50k_s10). The Lunar entry
+# since 5b462ae, which from 3ed9355 on adds target_gamma 0.999: there mrf_transfer_eval is this with Q_o's long horizon.
 SUMMED_ONLY_SMALL_NETS_METHOD = "mrf_transfer_eval_summed_only_64"
 # That with a second copy of the sum: two auxiliaries learn summed shaping's reward from their own initialisations and
 # act in turn, filling one buffer. Each seed of summed shaping lands or hovers by 50k steps; two learners are two
@@ -414,7 +416,13 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
             wrappers.append({"sb3_mrf.shaping_sets.PotentialShaping": {"potential": setup.potential, "gamma": gamma}})
         wrappers.append("sb3_mrf.wrappers.EmptyShapingWrapper")
         # n = 0 with nothing added: the yml's f = 0 auxiliary would make it MRF with m = 1, not SAC
-        spec.hyperparams = {"env_wrapper": wrappers, "callback": [diagnostics], "original_reward_auxiliary": False}
+        # target_gamma None: with n = 0, Q_o is the one critic, and an entry's target_gamma would be SAC's gamma
+        spec.hyperparams = {
+            "env_wrapper": wrappers,
+            "callback": [diagnostics],
+            "original_reward_auxiliary": False,
+            "target_gamma": None,
+        }
         if method == MRF_SUMMED_SAC_METHOD and not setup.discrete:
             summed_sac = read_zoo_entry(config_path(sac_confs["sac_rs"]), env_id)
             spec.hyperparams["policy_kwargs"] = summed_sac["policy_kwargs"]
@@ -443,6 +451,8 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
         term_wrappers = [wrapper for wrapper in entry_wrappers(env_id) if wrapper_name(wrapper) != SUMMED_TERM_WRAPPER]
         spec.hyperparams = {
             **TRANSFER_METHODS["mrf_transfer_eval"],
+            # measured with Q_o at gamma, before Lunar Lander's entry set target_gamma
+            "target_gamma": None,
             **options,
             "kl_coef": 1.0,
             "callback": [diagnostics],

@@ -449,7 +449,7 @@ class MRF(OffPolicyAlgorithm):
         self.behaviour_kwargs = dict(behaviour_kwargs or {})
         self.target_bootstrap = target_bootstrap
         self.episode_return_bound = episode_return_bound
-        self.target_gamma = gamma if target_gamma is None else target_gamma
+        self.target_gamma = target_gamma
         # Built by `_setup_model`; a loaded model keeps the ones it was saved with.
         self.behaviour_schedule: BehaviourSchedule | None = None
         self.evaluated_guide: EvaluatedGuide | None = None
@@ -471,6 +471,11 @@ class MRF(OffPolicyAlgorithm):
 
         if _init_setup_model:
             self._setup_model()
+
+    @property
+    def target_discount(self) -> float:
+        """The target critic's discount: ``target_gamma``, or ``gamma`` where that is None."""
+        return self.gamma if self.target_gamma is None else self.target_gamma
 
     @property
     def n_auxiliary(self) -> int:
@@ -542,7 +547,7 @@ class MRF(OffPolicyAlgorithm):
             self.replay_buffer_class = MultiRewardDictReplayBuffer if dict_observations else MultiRewardReplayBuffer
         self.replay_buffer_kwargs["n_shaping"] = len(self.shaping_names)
         if self.episode_return_bound:
-            self.replay_buffer_kwargs["return_discount"] = self.target_gamma
+            self.replay_buffer_kwargs["return_discount"] = self.target_discount
         self.policy_kwargs["n_auxiliary"] = self.n_auxiliary
         super()._setup_model()
         self._create_aliases()
@@ -573,7 +578,7 @@ class MRF(OffPolicyAlgorithm):
                 self.n_envs,
                 self.n_auxiliary,
                 seed=int(np.random.randint(2**31)),
-                **{"preference_margin": self.guide_margin, "discount": self.target_gamma, **self.behaviour_kwargs},
+                **{"preference_margin": self.guide_margin, "discount": self.target_discount, **self.behaviour_kwargs},
             )
         if self.guide_eval_freq > 0 and self.n_auxiliary > 0 and self.evaluated_guide is None:
             self.evaluated_guide = EvaluatedGuide(self.n_auxiliary, self.guide_eval_freq, memory=self.guide_eval_memory)
@@ -756,7 +761,7 @@ class MRF(OffPolicyAlgorithm):
             if self.target_bootstrap == "best" and self.n_auxiliary > 0:
                 next_soft_values[-1] = self._best_policy_bootstrap(next_features, next_outputs, next_soft_values[-1])
             discounts = next_soft_values.new_full((n_comp, 1), self.gamma)
-            discounts[-1] = self.target_gamma
+            discounts[-1] = self.target_discount
             target_q = self._component_rewards(data) + (1 - data.dones.T) * discounts * next_soft_values  # [C, B]
             logged: dict[str, th.Tensor] = {}
             if data.episode_returns is not None:
