@@ -101,9 +101,9 @@ MountainCarContinuousShaped-v1:
 # shaping's -130.1 and SAC on r_o's -145.3, with a lower AUC (docs/results.md, "Lunar Lander at 50k steps"). The
 # zoo's SAC LunarLanderContinuous-v3 otherwise, with [64, 64] nets: the sum landed there as often as at SAC's
 # [256, 256] (3 of 5 seeds each), at about half the cost. The paper's methods of the benchmark keep the four terms.
-# target_gamma 0.999: Q_o's own horizon. r_o pays +-100 at the end and fuel on the way, and at gamma 0.99 hovering to
-# the time limit (about -20 in discounted fuel) is worth more than a landing 300 steps away (about +5); at 0.999 it is
-# not. Over the same 10 seeds it ended at -111.7 (AUC -141.2) against -123.3 (AUC -152.8) at 0.99
+# target_gamma 0.999: Q_o's own horizon. r_o pays +-100 at the end and fuel on the way. At gamma 0.99 hovering to the
+# time limit is worth about what a landing 300 steps away is (-17 against -11) and more than a crash (-47); at 0.999
+# the order is the undiscounted one: landing (+30), crash (-107), hover (-170). Over the same 10 seeds it ended at -111.7 (AUC -141.2) against -123.3 (AUC -152.8) at 0.99
 # (docs/results.md, "Lunar Lander at 50k steps: Q_o's long horizon"). The auxiliary keeps gamma 0.99: its shaping pays
 # along the way.
 LunarLanderContinuousSparse-v3:

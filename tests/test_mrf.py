@@ -311,11 +311,13 @@ def test_lambda_weights_are_empty_without_auxiliary_components():
 
 @pytest.mark.parametrize(("n_shaping", "ent_coef"), [(0, "auto"), (3, "auto"), (3, 0.1)])
 def test_save_load_round_trip_keeps_predict_parameters_and_names(tmp_path, n_shaping: int, ent_coef: str | float):
-    model = make_model(make_pendulum(n_shaping), ent_coef=ent_coef, fusion="advantage", reg_norm="absolute")
+    model = make_model(
+        make_pendulum(n_shaping), ent_coef=ent_coef, fusion="advantage", reg_norm="absolute", target_gamma=0.995
+    )
     model.learn(150)
     model.save(tmp_path / "mrf")
     loaded = MRF.load(tmp_path / "mrf", env=make_pendulum(n_shaping))
-    assert (loaded.fusion, loaded.reg_norm) == ("advantage", "absolute")
+    assert (loaded.fusion, loaded.reg_norm, loaded.target_discount) == ("advantage", "absolute", 0.995)
 
     assert loaded.shaping_names == model.shaping_names == tuple(shaping_fns(n_shaping))
     assert loaded.component_names == model.component_names

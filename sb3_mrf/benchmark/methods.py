@@ -116,9 +116,10 @@ TRANSFER_METHODS: dict[str, dict[str, Any]] = {
     "mrf_transfer_eval": {"transfer": "guided", **TRANSFER_DEFAULTS["guided"], "target_bootstrap": "own"},
 }
 # MRF's default with a longer horizon for Q_o alone (target_gamma), for a r_o that pays at the episode's end: on Lunar
-# Lander (sparse) gamma 0.99 values hovering to the time limit above a landing, 0.999 does not. Over 10 seeds at 50k it
-# ended at -111.7 (AUC -141.2) where the same set at gamma ended at -123.3 (AUC -152.8), so the Lunar entry ships it
-# (results/lunar_50k_long). sac_long is SAC on r_o at that discount: whether the horizon alone does it.
+# Lander (sparse) gamma 0.99 values hovering to the time limit above a crash and about as a landing; 0.999 ranks them
+# as the undiscounted return does. Over 10 seeds at 50k it ended at -111.7 (AUC -141.2) where the same set at gamma
+# ended at -123.3 (AUC -152.8), so the Lunar entry ships it (results/lunar_50k_long). sac_long is SAC on r_o at that
+# discount: whether the horizon alone does it.
 LONG_HORIZON_GAMMA = 0.999
 LONG_HORIZON_METHOD = "mrf_transfer_eval_long"
 TRANSFER_METHODS[LONG_HORIZON_METHOD] = {**TRANSFER_METHODS["mrf_transfer_eval"], "target_gamma": LONG_HORIZON_GAMMA}

@@ -246,7 +246,7 @@ class MRF(OffPolicyAlgorithm):
     :param behaviour_kwargs: keyword arguments of ``sb3_mrf.mrf.transfer.BehaviourSchedule`` (``segment_length``,
         ``auxiliary_segment_length``, ``initial_share``, ``final_share``, ``anneal_fraction``, ``greedy_fraction``,
         ``preferred_share``; its ``preference_margin`` defaults to ``guide_margin`` and its ``discount`` to
-        ``target_gamma``)
+        the target critic's, ``target_discount``)
     :param target_bootstrap: the target critic's bootstrap in Eq. 6: ``"own"``, SAC's ``pi_o``'s soft value, or
         ``"best"``, the best of that and ``Q_o`` at each auxiliary policy's mode, so that ``Q_o`` learns the value of
         what an auxiliary policy reaches (beyond the paper, see ``docs/mrf.md``, "Transfer")
@@ -256,10 +256,10 @@ class MRF(OffPolicyAlgorithm):
         with no auxiliary component, so that MRF with ``n = 0`` is SAC
     :param target_gamma: the discount of the target critic ``Q_o`` alone, of its episode-return bound and of the
         schedule's segment returns (None: ``gamma``). The auxiliaries' shaping rewards pay along the way, and the task's
-        own reward may pay only at the end: on Lunar Lander (sparse), ``gamma`` 0.99 values hovering to the time limit
-        (about -20 in fuel) above a landing 300 steps away (about +5), and 0.999 does not (beyond the paper, see
-        ``docs/mrf.md``, "Transfer"). The paper's Eq. 8 fuses ``Q_o`` with the auxiliaries' critics, which assumes one
-        discount: keep it at None with ``transfer="paper"``
+        own reward may pay only at the end: on Lunar Lander (sparse), at ``gamma`` 0.99 hovering to the time limit is
+        worth about as much as a landing 300 steps away, and more than a crash; at 0.999 the order is the undiscounted
+        one, landing, crash, hover (beyond the paper, see ``docs/mrf.md``, "Transfer"). The paper's Eq. 8 fuses
+        ``Q_o`` with the auxiliaries' critics, which assumes one discount: keep it at None with ``transfer="paper"``
     :param original_reward_auxiliary: add one auxiliary component with ``f = 0`` (a second learner of ``r_o``,
         paper Sec. 4.2) that ``pi_o`` can polarise onto
     :param critic_diversity_coef: ``eta`` of EDAC's ensemble-diversity term (An et al. 2021) in the critic
