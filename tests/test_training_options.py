@@ -86,6 +86,7 @@ NON_DEFAULTS: dict[str, Any] = dict(
     behaviour_kwargs=dict(segment_length=7, auxiliary_segment_length=9),
     target_bootstrap="best",
     episode_return_bound=True,
+    target_gamma=0.97,
     original_reward_auxiliary=True,
     critic_diversity_coef=0.1,
     stats_window_size=7,
