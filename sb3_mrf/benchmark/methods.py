@@ -148,7 +148,7 @@ SUMMED_ONLY_AVERAGED_METHOD = "mrf_transfer_eval_summed_avg"
 SUMMED_ONLY_ACTING_METHOD = "mrf_transfer_eval_summed_acting"
 # The summed-only method with [64, 64] nets: at 50k steps pi_o ended above -100 on 3 of 5 seeds, at [256, 256] on 2 of
 # 5 (results/lunar_50k_s5); over 10 seeds level with sac_rs, 4 of 10 each (results/lunar_50k_s10). The Lunar entry
-# since 5b462ae, which from 3ed9355 on adds target_gamma 0.999: there mrf_transfer_eval is this with Q_o's long horizon.
+# since 5b462ae, which from b279e81 on adds target_gamma 0.999: there mrf_transfer_eval is this with Q_o's long horizon.
 SUMMED_ONLY_SMALL_NETS_METHOD = "mrf_transfer_eval_summed_only_64"
 # That with a second copy of the sum: two auxiliaries learn summed shaping's reward from their own initialisations and
 # act in turn, filling one buffer. Each seed of summed shaping lands or hovers by 50k steps; two learners are two

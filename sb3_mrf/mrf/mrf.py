@@ -743,7 +743,7 @@ class MRF(OffPolicyAlgorithm):
 
         ``y_c = r_c + gamma (1 - d) (min_k Qbar_{c,k}(s', a') - alpha_c log pi_c(a'|s'))``, ``a' ~ pi_c(.|s')``;
         ``d`` is termination only (time-limit truncations bootstrap, as in SB3). The target component's ``gamma`` is
-        ``target_gamma``. With ``target_bootstrap="best"``
+        ``target_discount``. With ``target_bootstrap="best"``
         the target component bootstraps from the best of ``pi_o``'s soft value and ``Qbar_o`` at each auxiliary
         policy's mode (``_best_policy_bootstrap``).
 
