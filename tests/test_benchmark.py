@@ -27,6 +27,8 @@ from sb3_mrf.benchmark.aggregation import (
 )
 from sb3_mrf.benchmark.methods import (
     ENVS,
+    GUIDE_MARGIN_METHOD,
+    LONG_HORIZON_METHOD,
     MRF_METHODS,
     MRF_SUMMED_SAC_METHOD,
     NOVELTY_METHOD,
@@ -519,6 +521,15 @@ def test_sac_long_is_sac_on_r_o_with_the_long_horizon_that_mrf_transfer_eval_lon
     assert long.hyperparams.pop("gamma") == 0.999 == TRANSFER_METHODS["mrf_transfer_eval_long"]["target_gamma"]
     # the same run otherwise, up to the folders the callbacks log to
     assert str(long.hyperparams).replace(SAC_LONG_HORIZON_METHOD, "sac") == str(sac.hyperparams)
+
+
+def test_the_margin_method_is_the_long_horizon_method_with_a_tenfold_guide_margin():
+    long, margin = (
+        make_run_spec("LunarLanderContinuousSparse-v3", method, 0, "small", "out").hyperparams
+        for method in (LONG_HORIZON_METHOD, GUIDE_MARGIN_METHOD)
+    )
+    assert (long.pop("guide_margin", 0.01), margin.pop("guide_margin")) == (0.01, 0.1)
+    assert str(margin).replace(GUIDE_MARGIN_METHOD, LONG_HORIZON_METHOD) == str(long)
 
 
 @pytest.mark.parametrize("env_id", ["MountainCarContinuousShaped-v1", "HungryThirsty-v0"])

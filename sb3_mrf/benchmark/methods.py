@@ -124,6 +124,12 @@ LONG_HORIZON_GAMMA = 0.999
 LONG_HORIZON_METHOD = "mrf_transfer_eval_long"
 TRANSFER_METHODS[LONG_HORIZON_METHOD] = {**TRANSFER_METHODS["mrf_transfer_eval"], "target_gamma": LONG_HORIZON_GAMMA}
 SAC_LONG_HORIZON_METHOD = "sac_long"
+# That with a guide margin of 10% in place of 1%: the critic's guide pulls pi_o only where Q_o prefers the guide's
+# action by a tenth of |Q_o|. Before Q_o has learnt the long horizon its ratings' noise passes a 1% margin on many
+# states, and every pull goes one way, towards the guide: on Lunar Lander that copied the summed policy's early
+# hovering, where SAC on r_o, and MRF without the guide, crash within about 100 steps and score 60 more.
+GUIDE_MARGIN_METHOD = "mrf_transfer_eval_long_margin"
+TRANSFER_METHODS[GUIDE_MARGIN_METHOD] = {**TRANSFER_METHODS[LONG_HORIZON_METHOD], "guide_margin": 0.1}
 # SAC on r_o plus the novelty term of the env's mrf.yml entry, summed in: the exploration bonus without MRF, on the
 # envs whose entry adds one
 NOVELTY_METHOD = "sac_novelty"
@@ -359,7 +365,8 @@ def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) ->
       These four run the paper's form (``PAPER_FORM``) with the env's ``paper_form_hyperparams``.
     - ``mrf_paper``, ``mrf_guided``, ``mrf_scheduled``, ``mrf_transfer``, ...: ``mrf.yml``'s entry with
       ``kl_coef: 1`` and the transfer options of ``TRANSFER_METHODS``; ``mrf_transfer_eval`` is MRF's default, and
-      ``mrf_transfer_eval_long`` that with ``target_gamma`` 0.999.
+      ``mrf_transfer_eval_long`` that with ``target_gamma`` 0.999, ``mrf_transfer_eval_long_margin`` that with
+      ``guide_margin`` 0.1.
     - ``mrf_transfer_eval_2q`` (Hopper): ``mrf_transfer_eval`` with SAC's 2 critics per component in place of
       the entry's EDAC ensemble of 5 and its diversity term.
     - ``mrf_transfer_eval_summed`` (Lunar Lander's suite; defined on every env whose entry emits terms):
