@@ -125,9 +125,11 @@ LONG_HORIZON_METHOD = "mrf_transfer_eval_long"
 TRANSFER_METHODS[LONG_HORIZON_METHOD] = {**TRANSFER_METHODS["mrf_transfer_eval"], "target_gamma": LONG_HORIZON_GAMMA}
 SAC_LONG_HORIZON_METHOD = "sac_long"
 # That with a guide margin of 10% in place of 1%: the critic's guide pulls pi_o only where Q_o prefers the guide's
-# action by a tenth of |Q_o|. Before Q_o has learnt the long horizon its ratings' noise passes a 1% margin on many
-# states, and every pull goes one way, towards the guide: on Lunar Lander that copied the summed policy's early
-# hovering, where SAC on r_o, and MRF without the guide, crash within about 100 steps and score 60 more.
+# action by a tenth of |Q_o|. The idea: before Q_o has learnt the long horizon, its ratings' noise can pass a 1%
+# margin on many states, and every pull goes one way, towards the guide. On Lunar Lander pi_o copied the summed
+# policy's early hovering, where SAC on r_o, and MRF without the guide, crash within about 100 steps and score 60
+# more (one-seed probes). Over seeds 0-3 it ended below mrf_transfer_eval_long on three, so the 1% margin stays
+# (results/lunar_50k_baselines10).
 GUIDE_MARGIN_METHOD = "mrf_transfer_eval_long_margin"
 TRANSFER_METHODS[GUIDE_MARGIN_METHOD] = {**TRANSFER_METHODS[LONG_HORIZON_METHOD], "guide_margin": 0.1}
 # SAC on r_o plus the novelty term of the env's mrf.yml entry, summed in: the exploration bonus without MRF, on the
