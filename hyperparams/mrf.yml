@@ -103,9 +103,10 @@ MountainCarContinuousShaped-v1:
 # [256, 256] (3 of 5 seeds each), at about half the cost. The paper's methods of the benchmark keep the four terms.
 # target_gamma 0.999: Q_o's own horizon. r_o pays +-100 at the end and fuel on the way. At gamma 0.99 hovering to the
 # time limit is worth about what a landing 300 steps away is (-17 against -11) and more than a crash (-47); at 0.999
-# the order is the undiscounted one: landing (+30), crash (-107), hover (-170). Over the same 10 seeds it ended at -111.7 (AUC -141.2) against -123.3 (AUC -152.8) at 0.99
-# (docs/results.md, "Lunar Lander at 50k steps: Q_o's long horizon"). The auxiliary keeps gamma 0.99: its shaping pays
-# along the way.
+# the order is the undiscounted one: landing (+30), crash (-107), hover (-170). Over the same 10 seeds it ended at
+# -111.7 (AUC -141.2) against -123.3 (AUC -152.8) at 0.99 (docs/results.md, "Lunar Lander at 50k steps: Q_o's long
+# horizon"), above every baseline's final IQM and AUC at ten seeds each (SAC on r_o -150.8, AUC -148.0; summed shaping
+# -130.1, -144.0; the section after it). The auxiliary keeps gamma 0.99: its shaping pays along the way.
 LunarLanderContinuousSparse-v3:
   env_wrapper: [{sb3_mrf.wrappers.SummedShapingTerm: {keep_terms: False}}]
   target_gamma: 0.999
