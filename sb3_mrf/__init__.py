@@ -6,7 +6,7 @@ Importing the package registers its environments with gymnasium (``sb3_mrf.envs`
 from sb3_mrf import envs  # noqa: F401  (registers the environment ids)
 from sb3_mrf.buffers import MultiRewardDictReplayBuffer, MultiRewardReplayBuffer, ShapingInfoError
 from sb3_mrf.callbacks import LambdaLoggerCallback
-from sb3_mrf.mrf import MRF, CnnPolicy, MlpPolicy, MRFPolicy, MultiInputPolicy, NonFiniteTrainingError
+from sb3_mrf.mrf import MRF, CnnPolicy, MlpPolicy, MRFPolicy, MultiInputPolicy, NonFiniteTrainingError, TransferConfig
 from sb3_mrf.wrappers import (
     InfoRewardTermsWrapper,
     PotentialShapingWrapper,
@@ -34,5 +34,6 @@ __all__ = [
     "ShapingRewardWrapper",
     "SummedShapingTerm",
     "SummedShapingWrapper",
+    "TransferConfig",
     "VectorRewardAdapter",
 ]

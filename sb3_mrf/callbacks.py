@@ -14,7 +14,8 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_mrf.buffers import shaping_rewards_from_infos
-from sb3_mrf.mrf.report import REPORT_COLUMNS, evaluate_components, monitored, registered_eval_env
+from sb3_mrf.evaluation import evaluate_components, monitored, registered_eval_env
+from sb3_mrf.mrf.report import REPORT_COLUMNS
 from sb3_mrf.wrappers import SummedShapingWrapper
 
 

@@ -17,7 +17,6 @@ import torch as th
 # when every auxiliary value is near 0 (docs/mrf.md, "Deviations from the paper").
 PIVOT_GUARD = 1e-3
 # The penalties of Eq. 5's regulariser on a masked weight: the paper's w^2, or |w| (beyond the paper).
-REG_NORMS = ("squared", "absolute")
 # Eq. 1-4 are solved in this dtype, whatever the critics' (see the module docstring).
 FUSION_DTYPE = th.float64
 
@@ -231,22 +230,15 @@ def disagreement_mask(aux_gradients: th.Tensor, target_gradient: th.Tensor) -> t
     return (inner < 0).to(aux_gradients.dtype).detach()
 
 
-def similarity_penalty(
-    weights: th.Tensor, mask: th.Tensor, action_weights: th.Tensor | None = None, norm: str = "squared"
-) -> th.Tensor:
+def similarity_penalty(weights: th.Tensor, mask: th.Tensor, action_weights: th.Tensor | None = None) -> th.Tensor:
     """
     Eq. 5: ``L_reg = mean over the batch of sum_i 1[M_i < 0] w_i^2``.
-
-    ``norm="absolute"`` puts ``|w_i|`` in place of ``w_i^2`` (an option beyond the paper). The squared
-    penalty's pull, ``2 w_i``, fades as ``w_i`` shrinks, so it stops short of 0 wherever Eq. 8 pulls the
-    other way; ``|w_i|`` pulls with the same force down to 0, as the lasso does.
 
     :param weights: ``w`` at ``a_bar`` ``[m, B]`` (Discrete: at every action ``[m, B, n_actions]``)
     :param mask: ``1[M_i < 0]`` ``[m, B]``
     :param action_weights: Discrete only: ``pi_o(a|s)`` ``[B, n_actions]``, to weight the penalty over actions
-    :param norm: ``"squared"`` (Eq. 5) or ``"absolute"``, one of ``REG_NORMS``
     """
-    size = weights.pow(2) if norm == "squared" else weights.abs()
+    size = weights.pow(2)
     if action_weights is not None:
         size = (action_weights * size).sum(dim=-1)  # [m, B]
     return (mask * size).sum(dim=0).mean()

@@ -2,7 +2,6 @@ import io
 import math
 import pathlib
 import random
-import warnings
 from collections import defaultdict
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
@@ -25,8 +24,8 @@ from sb3_mrf.buffers import (
     MultiRewardReplayBufferSamples,
     ShapingInfoError,
 )
+from sb3_mrf.evaluation import evaluate_components
 from sb3_mrf.mrf.fusion import (
-    REG_NORMS,
     Fusion,
     diagonal_gaussian_kl,
     disagreement_mask,
@@ -49,17 +48,14 @@ from sb3_mrf.mrf.policies import (
     sample_squashed_gaussian,
     squashed_gaussian_log_prob,
 )
-from sb3_mrf.mrf.report import ShapingReport, evaluate_components, monitored, registered_eval_env, shaping_report
+from sb3_mrf.mrf.report import ShapingReport, shaping_report
 from sb3_mrf.mrf.transfer import (
-    BEHAVIOURS,
-    TARGET_BOOTSTRAPS,
-    TRANSFER_DEFAULTS,
-    TRANSFERS,
     BehaviourSchedule,
-    EvaluatedGuide,
     Guidance,
+    TransferConfig,
     critic_guidance,
     guided_distillation_loss,
+    transfer_from_saved_options,
 )
 from sb3_mrf.wrappers import SHAPING_NAMES_ATTR
 
@@ -84,7 +80,6 @@ class CategoricalOutputs(NamedTuple):
 PolicyOutputs = GaussianOutputs | CategoricalOutputs
 
 FUSIONS = ("q", "advantage")
-TARGET_OBJECTIVES = ("bound", "sac")
 # Advantage fusion: each component's scale is a running mean of |A_c| with this update rate.
 ADVANTAGE_SCALE_RATE = 0.01
 # Discrete target entropy: this fraction of the uniform policy's log |A|. Christodoulou (2019) used 0.98,
@@ -164,15 +159,14 @@ class MRF(OffPolicyAlgorithm):
     Paper: "Multi-Reward Fusion: Learn from Other Policies by Distilling" (withdrawn ICLR 2023 submission).
     Every equation is read as in ``docs/mrf.md``, "The equations, as implemented", which lists the deviations.
 
-    The environment must emit its ``n`` shaping rewards ``f_i`` in ``info["shaping_rewards"]`` and name them
-    in ``shaping_names`` (see ``sb3_mrf.ShapingRewardWrapper``). Auxiliary component ``i`` learns SAC on
-    ``r_o + f_i``; the target component ``o`` learns its critic on ``r_o``. By default (``transfer="guided"``, the
-    recommended set) ``pi_o`` learns SAC's loss on ``Q_o`` plus a pull towards an auxiliary policy where ``Q_o`` or
-    an evaluation on ``r_o`` rates that policy higher, and the auxiliary policies act part of the training episodes.
-    With ``transfer="paper"`` it is the paper's form: ``pi_o`` learns only through the distillation bound of Eq. 8,
-    and acts alone (``docs/mrf.md``, "Transfer", says why the default differs). With ``n = 0`` (and no extra
-    auxiliary component) MRF is SAC. Box actions use tanh-squashed Gaussian policies as SAC; Discrete actions use
-    categorical policies and exact expectations over actions (SAC-Discrete).
+    The environment must emit its ``n`` shaping rewards ``f_i`` in ``info["shaping_rewards"]`` and name them in its
+    ``shaping_names`` attribute (or be wrapped by ``sb3_mrf.ShapingRewardWrapper``). Auxiliary component ``i`` learns
+    SAC on ``r_o + f_i``; the target component ``o`` learns its critic on ``r_o``. How ``pi_o`` learns from the
+    auxiliaries is ``transfer`` (``sb3_mrf.TransferConfig``): by default SAC's loss on ``Q_o`` plus a pull towards an
+    auxiliary policy where ``Q_o`` rates its action higher, with auxiliary policies acting part of the training
+    episodes; ``transfer="paper"`` is the paper's form, Eq. 8 alone. With ``n = 0`` (and no extra auxiliary
+    component) MRF is SAC. Box actions use tanh-squashed Gaussian policies as SAC; Discrete actions use categorical
+    policies and exact expectations over actions (SAC-Discrete).
 
     :param policy: the policy model to use (``"MlpPolicy"``, ``"CnnPolicy"`` for images, ``"MultiInputPolicy"`` for
         Dict observations)
@@ -199,67 +193,14 @@ class MRF(OffPolicyAlgorithm):
         actions and ``0.5 log |A|`` for Discrete ones
     :param reg_coef: weight of the similarity regulariser of Eq. 5 in the lambda calculator's loss;
         0 is the paper's "basic MRF"
-    :param reg_norm: the regulariser's penalty on the weight ``w_i`` of a component whose action gradient
-        disagrees with ``Q_o``'s: ``"squared"``, the paper's ``w_i^2``, or ``"absolute"``, ``|w_i|``, which keeps
-        pulling a muted component's weight to 0 (an option beyond the paper, see the docs)
-    :param kl_coef: weight of Eq. 8's KL term, an option of ``target_objective="bound"`` (the paper's form); 1 is
+    :param kl_coef: weight of Eq. 8's KL term, under ``TransferConfig(objective="bound")`` (the paper's form); 1 is
         the paper's bound, under which the auxiliary policies' pull on ``pi_o`` through the KL cancels against their
         ``log pi_i`` in the bound's second term, so that ``pi_o`` follows ``Q_o`` alone. Above 1, ``pi_o`` distils
         the auxiliary policies that lambda trusts (an option beyond the paper, see the docs)
     :param fusion: ``"q"``, the paper's fusion of raw critic values, or ``"advantage"``, the offset- and
         scale-free fusion of advantages (``docs/mrf.md``, "A known weakness")
-    :param transfer: how ``pi_o`` learns from the auxiliary policies: ``"guided"`` (default), critic-guided
-        distillation, a pull ``beta(s) KL(pi_o || pi_g)`` towards the auxiliary policy ``g`` whose action the target
-        critic ``Q_o`` rates highest, only where it rates it above ``pi_o``'s own (beyond the paper, see
-        ``docs/mrf.md``, "Transfer"), or ``"paper"``, Eq. 8 alone. It also sets the defaults of the four options
-        below that are left at None: under ``"guided"`` the recommended set (``behaviour="scheduled"``,
-        ``target_objective="sac"``, ``episode_return_bound=True``, ``guide_eval_freq=1000``), under ``"paper"`` the
-        paper's form (``"target"``, ``"bound"``, False, 0)
-    :param target_objective: what trains ``pi_o`` besides the guided pull (None: by ``transfer``): ``"bound"``,
-        Eq. 8 (the paper), or ``"sac"``, SAC's own loss on ``Q_o``, which Eq. 8 equals up to a gap that lambda drives
-        to zero. Under ``"sac"`` the lambda calculator, Eq. 5 and the fusion move nothing of ``pi_o``: they are
-        computed every ``diagnostic_interval`` gradient steps for the diagnostics alone. With ``transfer="paper"``,
-        ``"sac"`` is SAC on ``r_o`` for ``pi_o``: the "no transfer" ablation (beyond the paper, see ``docs/mrf.md``,
-        "Transfer")
-    :param diagnostic_interval: under ``target_objective="sac"``, the gradient steps between two computations of
-        lambda, Eq. 5 and the fusion (and steps of the lambda calculator), which feed ``fusion_stats`` and the
-        shaping report
-    :param guide_coef: the largest weight ``beta`` of the guided pull
-    :param guide_margin: the preference of ``Q_o`` for the guide's action over ``pi_o``'s, relative to the batch's
-        mean ``|Q_o|``, below which a state is not guided
-    :param guide_eval_freq: under ``transfer="guided"``, evaluate every policy on ``r_o`` each ``guide_eval_freq``
-        environment steps, and pull ``pi_o`` on every state towards the auxiliary whose return beats its own by more
-        than 10% (``sb3_mrf.mrf.transfer.EvaluatedGuide``); 0: the critic's guide alone; None: by ``transfer``. The
-        evaluation episodes do not enter the replay buffer or ``num_timesteps`` (beyond the paper, see
-        ``docs/mrf.md``, "Transfer")
-    :param guide_eval_episodes: deterministic episodes per policy and evaluation
-    :param guide_eval_memory: the weight of the past in each policy's moving average of its evaluated returns, from
-        which the evaluated guide takes the lead (0: the last evaluation alone; beyond the paper, see ``docs/mrf.md``,
-        "Transfer")
-    :param guide_eval_env: the env of those evaluations, whose reward is ``r_o``; None: a fresh copy of the
-        training env's registered env (not saved with the model). An env built by hand is not registered, nor are
-        ``SubprocVecEnv``'s sub-envs in this process: pass one here. Otherwise an explicit ``guide_eval_freq`` raises
-        at ``learn()``, and the default turns the evaluated guide off with a warning
-    :param behaviour: which policies act in the env during training (None: by ``transfer``): ``"target"``,
-        ``pi_o`` alone (the paper), or ``"scheduled"``, segments acted by an auxiliary policy chosen by ``Q_o``'s
-        rating (beyond the paper). ``predict`` always acts with ``pi_o``
-    :param behaviour_kwargs: keyword arguments of ``sb3_mrf.mrf.transfer.BehaviourSchedule`` (``segment_length``,
-        ``auxiliary_segment_length``, ``initial_share``, ``final_share``, ``anneal_fraction``, ``greedy_fraction``,
-        ``preferred_share``; its ``preference_margin`` defaults to ``guide_margin`` and its ``discount`` to
-        the target critic's, ``target_discount``)
-    :param target_bootstrap: the target critic's bootstrap in Eq. 6: ``"own"``, SAC's ``pi_o``'s soft value, or
-        ``"best"``, the best of that and ``Q_o`` at each auxiliary policy's mode, so that ``Q_o`` learns the value of
-        what an auxiliary policy reaches (beyond the paper, see ``docs/mrf.md``, "Transfer")
-    :param episode_return_bound: raise the target critic's Eq. 6 target to the discounted return on ``r_o`` that the
-        stored episode collected from that step, where the episode ended at a terminal state (beyond the paper:
-        the lower bound of self-imitation learning, see ``docs/mrf.md``, "Transfer"); None: by ``transfer``, and off
-        with no auxiliary component, so that MRF with ``n = 0`` is SAC
-    :param target_gamma: the discount of the target critic ``Q_o`` alone, of its episode-return bound and of the
-        schedule's segment returns (None: ``gamma``). The auxiliaries' shaping rewards pay along the way, and the task's
-        own reward may pay only at the end: on Lunar Lander (sparse), at ``gamma`` 0.99 hovering to the time limit is
-        worth about as much as a landing 300 steps away, and more than a crash; at 0.999 the order is the undiscounted
-        one, landing, crash, hover (beyond the paper, see ``docs/mrf.md``, "Transfer"). The paper's Eq. 8 fuses
-        ``Q_o`` with the auxiliaries' critics, which assumes one discount: keep it at None with ``transfer="paper"``
+    :param transfer: how ``pi_o`` learns from the auxiliary policies: ``"guided"`` (default), ``"paper"``, a
+        ``TransferConfig``, or a dict of its fields (``TransferConfig`` documents each; ``docs/mrf.md``, "Transfer")
     :param original_reward_auxiliary: add one auxiliary component with ``f = 0`` (a second learner of ``r_o``,
         paper Sec. 4.2) that ``pi_o`` can polarise onto
     :param critic_diversity_coef: ``eta`` of EDAC's ensemble-diversity term (An et al. 2021) in the critic
@@ -305,23 +246,9 @@ class MRF(OffPolicyAlgorithm):
         target_update_interval: int = 1,
         target_entropy: str | float = "auto",
         reg_coef: float = 1.0,
-        reg_norm: str = "squared",
         kl_coef: float = 1.0,
         fusion: str = "q",
-        transfer: str = "guided",
-        target_objective: str | None = None,
-        diagnostic_interval: int = 250,
-        guide_coef: float = 10.0,
-        guide_margin: float = 0.01,
-        guide_eval_freq: int | None = None,
-        guide_eval_episodes: int = 2,
-        guide_eval_memory: float = 0.0,
-        guide_eval_env: GymEnv | None = None,
-        behaviour: str | None = None,
-        behaviour_kwargs: dict[str, Any] | None = None,
-        target_bootstrap: str = "own",
-        episode_return_bound: bool | None = None,
-        target_gamma: float | None = None,
+        transfer: str | TransferConfig | dict[str, Any] = "guided",
         original_reward_auxiliary: bool = False,
         critic_diversity_coef: float = 0.0,
         stats_window_size: int = 100,
@@ -336,65 +263,14 @@ class MRF(OffPolicyAlgorithm):
             raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
         if not (math.isfinite(reg_coef) and reg_coef >= 0):
             raise ValueError(f"reg_coef must be a finite number >= 0 (0 is the paper's basic MRF), got {reg_coef!r}")
-        if reg_norm not in REG_NORMS:
-            raise ValueError(f"reg_norm must be one of {REG_NORMS} ('squared' is the paper's Eq. 5), got {reg_norm!r}")
         if not (math.isfinite(kl_coef) and kl_coef >= 0):
             raise ValueError(f"kl_coef must be a finite number >= 0 (1 is the paper's Eq. 8), got {kl_coef!r}")
-        if transfer not in TRANSFERS:
+        transfer = TransferConfig.from_argument(transfer)
+        if transfer.objective == "sac" and kl_coef != 1.0:
             raise ValueError(
-                f"transfer must be one of {TRANSFERS} ('guided' is the recommended set, 'paper' the paper's form), "
-                f"got {transfer!r}"
+                f"kl_coef={kl_coef!r} weights Eq. 8's KL term, and the default transfer trains pi_o with SAC's loss "
+                "(objective='sac'), without Eq. 8: drop kl_coef, or use the paper's form, transfer='paper'."
             )
-        chosen = {
-            "behaviour": behaviour,
-            "target_objective": target_objective,
-            "episode_return_bound": episode_return_bound,
-            "guide_eval_freq": guide_eval_freq,
-        }
-        resolved = {
-            name: TRANSFER_DEFAULTS[transfer][name] if chosen[name] is None else chosen[name] for name in chosen
-        }
-        behaviour, target_objective = resolved["behaviour"], resolved["target_objective"]
-        episode_return_bound, guide_eval_freq = resolved["episode_return_bound"], resolved["guide_eval_freq"]
-        if target_objective not in TARGET_OBJECTIVES:
-            raise ValueError(
-                f"target_objective must be one of {TARGET_OBJECTIVES} ('bound' is the paper's Eq. 8, 'sac' is SAC's "
-                f"own loss on Q_o), got {target_objective!r}"
-            )
-        if target_objective == "sac" and kl_coef != 1.0:
-            raise ValueError(
-                f"kl_coef={kl_coef!r} weights Eq. 8's KL term, and target_objective='sac' (the default of "
-                "transfer='guided') trains pi_o with SAC's loss, without Eq. 8: drop kl_coef, or use the paper's form, "
-                "transfer='paper'."
-            )
-        if not (isinstance(diagnostic_interval, int | np.integer) and diagnostic_interval >= 1):
-            raise ValueError(
-                f"diagnostic_interval must be a whole number of gradient steps >= 1, got {diagnostic_interval!r}"
-            )
-        for name, value in (("guide_coef", guide_coef), ("guide_margin", guide_margin)):
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if not (isinstance(guide_eval_freq, int | np.integer) and guide_eval_freq >= 0):
-            raise ValueError(f"guide_eval_freq must be a whole number of steps >= 0 (0: off), got {guide_eval_freq!r}")
-        if guide_eval_freq > 0 and transfer != "guided":
-            raise ValueError(
-                f"guide_eval_freq pulls pi_o through the guided loss, which transfer={transfer!r} does not have: use "
-                "transfer='guided', or guide_eval_freq=0."
-            )
-        if not (isinstance(guide_eval_episodes, int | np.integer) and guide_eval_episodes >= 1):
-            raise ValueError(f"guide_eval_episodes must be a whole number >= 1, got {guide_eval_episodes!r}")
-        if not 0.0 <= guide_eval_memory < 1.0:
-            raise ValueError(
-                f"guide_eval_memory must lie in [0, 1) (0: the last evaluation alone), got {guide_eval_memory}"
-            )
-        if target_bootstrap not in TARGET_BOOTSTRAPS:
-            raise ValueError(
-                f"target_bootstrap must be one of {TARGET_BOOTSTRAPS} ('own' is SAC's, Eq. 6), got {target_bootstrap!r}"
-            )
-        if target_gamma is not None and not 0.0 <= target_gamma <= 1.0:
-            raise ValueError(f"target_gamma must lie in [0, 1] (None: gamma), got {target_gamma!r}")
-        if behaviour not in BEHAVIOURS:
-            raise ValueError(f"behaviour must be one of {BEHAVIOURS} ('target': pi_o acts alone), got {behaviour!r}")
         # Before SB3's own check, which would suggest a MultiInputPolicy that MRF does not have.
         check_observation_space(getattr(env, "observation_space", None))
         if "n_auxiliary" in (policy_kwargs or {}):
@@ -431,37 +307,16 @@ class MRF(OffPolicyAlgorithm):
         self.target_entropy = target_entropy
         self.target_update_interval = target_update_interval
         self.reg_coef = reg_coef
-        self.reg_norm = reg_norm
         self.kl_coef = kl_coef
         self.fusion = fusion
         self.transfer = transfer
-        self.target_objective = target_objective
-        self.diagnostic_interval = diagnostic_interval
-        self.guide_coef = guide_coef
-        self.guide_margin = guide_margin
-        self.guide_eval_freq = guide_eval_freq
-        # Left at None: the evaluated guide turns itself off, with a warning, where it has no env to evaluate on
-        self.guide_eval_by_default = chosen["guide_eval_freq"] is None
-        self.guide_eval_episodes = guide_eval_episodes
-        self.guide_eval_memory = guide_eval_memory
-        self.guide_eval_env = guide_eval_env
-        self.behaviour = behaviour
-        self.behaviour_kwargs = dict(behaviour_kwargs or {})
-        self.target_bootstrap = target_bootstrap
-        self.episode_return_bound = episode_return_bound
-        self.target_gamma = target_gamma
-        # Built by `_setup_model`; a loaded model keeps the ones it was saved with.
+        # Built by `_setup_model`; a loaded model keeps the one it was saved with.
         self.behaviour_schedule: BehaviourSchedule | None = None
-        self.evaluated_guide: EvaluatedGuide | None = None
         self.original_reward_auxiliary = original_reward_auxiliary
         self.critic_diversity_coef = critic_diversity_coef
         self.log_ent_coef: th.Tensor | None = None
         self.ent_coef_optimizer: th.optim.Adam | None = None
         self.shaping_names: tuple[str, ...] | None = read_shaping_names(self.env) if self.env is not None else None
-        if chosen["episode_return_bound"] is None and self.shaping_names is not None and self.n_auxiliary == 0:
-            # The default bound is a transfer mechanism, with nothing to transfer here: MRF with n = 0 stays SAC, as
-            # the schedule and the evaluated guide do (asked for by name, the bound is kept: self-imitation on r_o)
-            self.episode_return_bound = False
         # Per-component diagnostics of the last `train` call, read by LambdaLoggerCallback and the shaping report.
         self.fusion_stats: dict[str, np.ndarray] = {}
         # Each component's last evaluated return on r_o, by name (LambdaLoggerCallback), for the shaping report.
@@ -471,11 +326,6 @@ class MRF(OffPolicyAlgorithm):
 
         if _init_setup_model:
             self._setup_model()
-
-    @property
-    def target_discount(self) -> float:
-        """The target critic's discount: ``target_gamma``, or ``gamma`` where that is None."""
-        return self.gamma if self.target_gamma is None else self.target_gamma
 
     @property
     def n_auxiliary(self) -> int:
@@ -541,13 +391,17 @@ class MRF(OffPolicyAlgorithm):
             )
 
     def _setup_model(self) -> None:
+        # A model saved before TransferConfig (e3d1702 and earlier) stored its transfer options one by one.
+        if not isinstance(self.transfer, TransferConfig):
+            self.transfer = transfer_from_saved_options(self.__dict__)
         self._check_setup()
         if self.replay_buffer_class is None:
             dict_observations = isinstance(self.observation_space, spaces.Dict)
             self.replay_buffer_class = MultiRewardDictReplayBuffer if dict_observations else MultiRewardReplayBuffer
         self.replay_buffer_kwargs["n_shaping"] = len(self.shaping_names)
-        if self.episode_return_bound:
-            self.replay_buffer_kwargs["return_discount"] = self.target_discount
+        # The bound is a transfer mechanism: with nothing to transfer (n = 0), MRF stays SAC.
+        if self.transfer.episode_return_bound and self.n_auxiliary > 0:
+            self.replay_buffer_kwargs["return_discount"] = self.gamma
         self.policy_kwargs["n_auxiliary"] = self.n_auxiliary
         super()._setup_model()
         self._create_aliases()
@@ -572,16 +426,11 @@ class MRF(OffPolicyAlgorithm):
             self.ent_coef_tensor = th.full((n_components,), float(self.ent_coef), device=self.device)
 
         # With no auxiliary policy there is nothing to schedule: pi_o acts alone, as under "target".
-        if self.behaviour == "scheduled" and self.n_auxiliary > 0 and self.behaviour_schedule is None:
+        if self.transfer.scheduled and self.n_auxiliary > 0 and self.behaviour_schedule is None:
             # Seeded from the global generator, which `set_random_seed` has seeded with `seed`.
             self.behaviour_schedule = BehaviourSchedule(
-                self.n_envs,
-                self.n_auxiliary,
-                seed=int(np.random.randint(2**31)),
-                **{"preference_margin": self.guide_margin, "discount": self.target_discount, **self.behaviour_kwargs},
+                self.n_envs, self.n_auxiliary, self.transfer, discount=self.gamma, seed=int(np.random.randint(2**31))
             )
-        if self.guide_eval_freq > 0 and self.n_auxiliary > 0 and self.evaluated_guide is None:
-            self.evaluated_guide = EvaluatedGuide(self.n_auxiliary, self.guide_eval_freq, memory=self.guide_eval_memory)
         self._restore_saved_rng_states()
 
     def _restore_saved_rng_states(self) -> None:
@@ -617,6 +466,16 @@ class MRF(OffPolicyAlgorithm):
             super().save(path, exclude, include)
         finally:
             self._saved_rng_states = None
+
+    @classmethod
+    def load(cls, path: str | pathlib.Path | io.BufferedIOBase, *args: Any, **kwargs: Any) -> "MRF":
+        """
+        SB3's ``load``. A model saved before ``TransferConfig`` (e3d1702 and earlier) stored an ``EvaluatedGuide``,
+        a class that measurement retired: it is not unpickled, and its options map onto a ``TransferConfig``
+        (``transfer_from_saved_options``).
+        """
+        kwargs["custom_objects"] = {"evaluated_guide": None, **(kwargs.get("custom_objects") or {})}
+        return super().load(path, *args, **kwargs)
 
     def _create_aliases(self) -> None:
         self.actor = self.policy.actor
@@ -662,8 +521,6 @@ class MRF(OffPolicyAlgorithm):
         ):
             # The env was reset (or replaced): every sub-env starts a new segment.
             self.behaviour_schedule.start_segments(self.n_envs)
-        if self.evaluated_guide is not None:
-            self._prepare_guide_eval_env()
         return result
 
     def _sample_action(
@@ -742,13 +599,10 @@ class MRF(OffPolicyAlgorithm):
         Eq. 6 for every component and ensemble member, in one batched pass, plus EDAC's diversity term.
 
         ``y_c = r_c + gamma (1 - d) (min_k Qbar_{c,k}(s', a') - alpha_c log pi_c(a'|s'))``, ``a' ~ pi_c(.|s')``;
-        ``d`` is termination only (time-limit truncations bootstrap, as in SB3). The target component's ``gamma`` is
-        ``target_discount``. With ``target_bootstrap="best"``
-        the target component bootstraps from the best of ``pi_o``'s soft value and ``Qbar_o`` at each auxiliary
-        policy's mode (``_best_policy_bootstrap``).
+        ``d`` is termination only (time-limit truncations bootstrap, as in SB3).
 
-        With ``episode_return_bound``, the target component's ``y_o`` is at least the stored episode's return from
-        that step, where it is known (``_episode_return_bound``).
+        With ``TransferConfig.episode_return_bound``, the target component's ``y_o`` is at least the stored
+        episode's return from that step, where it is known (``_episode_return_bound``).
 
         :param features: the critics' features of the observations ``[B, F_q]``
         :param next_features: the next observations' features, the critics' part from the target critics
@@ -757,12 +611,8 @@ class MRF(OffPolicyAlgorithm):
         """
         n_comp, n_crit = self.policy.n_components, self.policy.n_critics
         with th.no_grad():
-            next_soft_values, _, next_outputs = self._soft_state_values(next_features, self.critic_target, ent_coef)
-            if self.target_bootstrap == "best" and self.n_auxiliary > 0:
-                next_soft_values[-1] = self._best_policy_bootstrap(next_features, next_outputs, next_soft_values[-1])
-            discounts = next_soft_values.new_full((n_comp, 1), self.gamma)
-            discounts[-1] = self.target_discount
-            target_q = self._component_rewards(data) + (1 - data.dones.T) * discounts * next_soft_values  # [C, B]
+            next_soft_values = self._soft_state_values(next_features, self.critic_target, ent_coef)[0]  # [C, B]
+            target_q = self._component_rewards(data) + (1 - data.dones.T) * self.gamma * next_soft_values  # [C, B]
             logged: dict[str, th.Tensor] = {}
             if data.episode_returns is not None:
                 target_q[-1], logged["return_bound_fraction"] = self._episode_return_bound(
@@ -805,25 +655,6 @@ class MRF(OffPolicyAlgorithm):
         raised = episode_returns > target_q  # [B], False where G is NaN
         return th.where(raised, episode_returns, target_q), raised.float().mean()
 
-    def _best_policy_bootstrap(
-        self, next_features: Features, next_outputs: PolicyOutputs, target_soft_value: th.Tensor
-    ) -> th.Tensor:
-        """
-        ``max(V_o(s'), max_i Qbar_o(s', a_i'))``, ``a_i'`` auxiliary ``i``'s mode at ``s'``: the target critic's
-        bootstrap over the set of policies (generalised policy improvement, Barreto et al. 2017; the max over
-        oracles of MAMBA, Cheng et al. 2020), beyond the paper.
-
-        SAC's own bootstrap evaluates ``pi_o`` alone, so a goal that only an auxiliary policy reaches raises
-        ``Q_o`` one step before it and no further: ``Q_o`` can then never rate that policy's earlier actions, and
-        the guide cannot follow it. Over the set, ``Q_o`` is the value on ``r_o`` of acting by the best policy at
-        every step, which is at most the optimal value, and once ``pi_o`` is the best it is SAC's bootstrap again.
-
-        :param target_soft_value: ``pi_o``'s soft value at ``s'`` under the target critics ``[B]``
-        :return: ``[B]``
-        """
-        ratings = self.rate_component_actions(next_features, next_outputs, self.critic_target)  # [C, B]
-        return th.maximum(target_soft_value, ratings[:-1].max(dim=0).values)
-
     @staticmethod
     def _ensemble_diversity(q_values: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """
@@ -846,11 +677,11 @@ class MRF(OffPolicyAlgorithm):
         Eq. 7 (bracket read as in SAC): ``sum_i E_s E_{a ~ pi_i} [alpha_i log pi_i(a|s) - min_k Q_i(s, a)]``.
 
         The target policy takes this loss too, SAC's on ``Q_o``, where nothing else trains it: with no auxiliary
-        component (``n = 0``, MRF is then SAC) and under ``target_objective="sac"``.
+        component (``n = 0``, MRF is then SAC) and under ``TransferConfig(objective="sac")``.
 
         :param soft_values: every component's soft value under its own policy ``[C, B]``
         """
-        pi_o_is_sac = self.target_objective == "sac" or self.n_auxiliary == 0
+        pi_o_is_sac = self.transfer.objective == "sac" or self.n_auxiliary == 0
         sac_components = slice(0, self.policy.n_components if pi_o_is_sac else self.n_auxiliary)
         return -soft_values[sac_components].mean(dim=1).sum()
 
@@ -954,51 +785,26 @@ class MRF(OffPolicyAlgorithm):
         """
         return ent_coef[-1:].expand(self.n_auxiliary)
 
-    def _target_policy_loss(
-        self, features: Features, outputs: PolicyOutputs, ent_coef: th.Tensor
-    ) -> tuple[th.Tensor, th.Tensor, th.Tensor | None, dict[str, th.Tensor]]:
-        """
-        Eq. 8, the target policy's bound, Eq. 5, the similarity regulariser of the lambda calculator, and with
-        ``transfer="guided"`` the guide's pull on ``pi_o`` (``guided_distillation_loss``).
-
-        The auxiliary policies and the critics are constants here.
-
-        :return: the bound, the regulariser, the guided pull (None under ``transfer="paper"``) and the diagnostics
-            (mean lambda and cosine similarity ``[m]``; when guided, the guide's share, the share of states where
-            each auxiliary is preferred ``[m]``, and the guided fraction)
-        """
-        bound, regulariser, diagnostics = self._distillation_terms(features, outputs, ent_coef)
-        guidance_loss = self._guidance(features, outputs, diagnostics)
-        return bound, regulariser, guidance_loss, diagnostics
-
     def _distillation_terms(
         self, features: Features, outputs: PolicyOutputs, ent_coef: th.Tensor
     ) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
-        """Eq. 8 and Eq. 5, and their diagnostics (mean lambda and cosine similarity ``[m]``, pivot-guarded share)."""
+        """
+        Eq. 8, the target policy's bound, and Eq. 5, the lambda calculator's similarity regulariser, with their
+        diagnostics (mean lambda and cosine similarity ``[m]``, the pivot-guarded share). The auxiliary policies and
+        the critics are constants here.
+        """
         if isinstance(outputs, CategoricalOutputs):
             return self._categorical_target_policy_loss(features, outputs.log_probs, ent_coef)
         return self._gaussian_target_policy_loss(features, outputs, ent_coef)
 
-    def _sac_objective_terms(
-        self, features: Features, outputs: PolicyOutputs, ent_coef: th.Tensor, update: int
-    ) -> tuple[th.Tensor | None, th.Tensor | None, th.Tensor | None, dict[str, th.Tensor]]:
+    def _distils_at(self, update: int) -> bool:
         """
-        Under ``target_objective="sac"``, what ``_target_policy_loss`` gives under ``"bound"``, with Eq. 8 and Eq. 5
-        demoted to diagnostics: pi_o's own loss is SAC's, in ``_auxiliary_policy_loss``.
-
-        The guided pull is computed at every step. Eq. 8 and Eq. 5 only every ``diagnostic_interval`` updates, on
-        detached policy outputs, so that their gradient steps the lambda calculator and moves no policy.
-
-        :param update: the gradient step's index since training started
-        :return: the bound and the regulariser (None off the diagnostic steps), the guided pull (None under
-            ``transfer="paper"``) and the diagnostics
+        Whether gradient step ``update`` computes Eq. 8 and Eq. 5: at every step under the paper's objective; under
+        ``objective="sac"`` every ``diagnostic_interval`` steps, for lambda's diagnostics and the shaping report.
         """
-        bound = regulariser = None
-        diagnostics: dict[str, th.Tensor] = {}
-        if update % self.diagnostic_interval == 0:
-            detached = type(outputs)(*(tensor.detach() for tensor in outputs))
-            bound, regulariser, diagnostics = self._distillation_terms(features, detached, ent_coef)
-        return bound, regulariser, self._guidance(features, outputs, diagnostics), diagnostics
+        if self.n_auxiliary == 0:
+            return False
+        return self.transfer.objective == "bound" or update % self.transfer.diagnostic_interval == 0
 
     def _kl_to_auxiliaries(self, outputs: PolicyOutputs) -> th.Tensor:
         """
@@ -1048,7 +854,7 @@ class MRF(OffPolicyAlgorithm):
         )  # [B]
         guarded = fusion_at_mode.guarded | fusion_at_sample.guarded  # [B]
         mask = disagreement_mask(mode_grads[:n_aux], mode_grads[-1]) * ~guarded  # [m, B]
-        regulariser = similarity_penalty(fusion_at_mode.weights, mask, norm=self.reg_norm)
+        regulariser = similarity_penalty(fusion_at_mode.weights, mask)
         diagnostics = {
             "lambda": fusion_at_mode.confidences.detach().mean(dim=1),
             "similarity": gradient_cosine_similarity(mode_grads[:n_aux], mode_grads[-1]).mean(dim=1),
@@ -1089,7 +895,7 @@ class MRF(OffPolicyAlgorithm):
         guarded = fusion.guarded.any(dim=-1)  # a state with any guarded action is dropped [B]
         centred = q_values - q_values.mean(dim=-1, keepdim=True)  # [C, B, n]
         mask = disagreement_mask(centred[:n_aux], centred[-1]) * ~guarded  # [m, B]
-        regulariser = similarity_penalty(fusion.weights, mask, action_weights=mode_weights, norm=self.reg_norm)
+        regulariser = similarity_penalty(fusion.weights, mask, action_weights=mode_weights)
         diagnostics = {
             "lambda": mode_confidences.detach().mean(dim=1),
             "similarity": gradient_cosine_similarity(centred[:n_aux], centred[-1]).mean(dim=1),
@@ -1101,53 +907,14 @@ class MRF(OffPolicyAlgorithm):
         self, features: Features, outputs: PolicyOutputs, diagnostics: dict[str, th.Tensor]
     ) -> th.Tensor | None:
         """
-        With ``transfer="guided"``, the guide's pull on ``pi_o`` (``guided_distillation_loss``), and its diagnostics
-        added to ``diagnostics``; None under ``transfer="paper"``, which computes none of it.
+        The critic-guided pull on ``pi_o`` (``guided_distillation_loss``), and its diagnostics added to
+        ``diagnostics``; None where ``TransferConfig.guide_coef`` is 0 (the paper's form), which computes none of it.
         """
-        if self.transfer == "paper":
+        if not self.transfer.guided_pull:
             return None
-        guidance = critic_guidance(self.rate_component_actions(features, outputs), self.guide_coef, self.guide_margin)
-        if self.evaluated_guide is not None:
-            guidance = self.evaluated_guide.overlay(guidance)
+        guidance = critic_guidance(self.rate_component_actions(features, outputs), self.transfer.guide_coef)
         diagnostics.update(guidance_diagnostics(guidance, self.n_auxiliary))
         return guided_distillation_loss(self._kl_to_auxiliaries(outputs), guidance)
-
-    def _prepare_guide_eval_env(self) -> None:
-        """The evaluated guide's env, checked before training starts, so that a bad one fails at once."""
-        if self.guide_eval_env is None:
-            self.guide_eval_env = registered_eval_env(self.env, self.seed)
-        if self.guide_eval_env is None and self.guide_eval_by_default:
-            warnings.warn(
-                "The evaluated guide (guide_eval_freq, on by default under transfer='guided') is off: it evaluates "
-                "every policy on an env whose reward is r_o, and MRF copies only a registered gymnasium env in this "
-                "process (not an env built by hand, nor SubprocVecEnv's sub-envs). Pass guide_eval_env=<a fresh env "
-                "like the training one> to turn it on, or guide_eval_freq=0 to silence this warning.",
-                stacklevel=5,  # the user's learn() call, through MRF's and SB3's learn and _setup_learn
-            )
-            self.guide_eval_freq, self.evaluated_guide = 0, None
-            return
-        if self.guide_eval_env is None:
-            raise ValueError(
-                "guide_eval_freq evaluates every policy on an env whose reward is r_o, and MRF copies only a "
-                "registered gymnasium env in this process (not an env built by hand, nor SubprocVecEnv's sub-envs): "
-                "pass guide_eval_env=..., or set guide_eval_freq=0."
-            )
-        self.guide_eval_env = monitored(self.guide_eval_env)
-        if self.guide_eval_env.observation_space != self.observation_space:
-            raise ValueError(
-                f"guide_eval_env observes {self.guide_eval_env.observation_space}, the model "
-                f"{self.observation_space}: pass guide_eval_env=... wrapped as the training env is."
-            )
-
-    def _evaluate_guide(self) -> None:
-        """Evaluate every policy on ``r_o`` for the evaluated guide (``EvaluatedGuide``), and log the returns."""
-        assert self.evaluated_guide is not None and self.guide_eval_env is not None
-        returns = evaluate_components(self, self.guide_eval_env, self.guide_eval_episodes)
-        in_component_order = np.array([returns[name] for name in self.component_names])  # pi_o last
-        self.evaluated_guide.update(in_component_order, self.guide_coef, self.num_timesteps)
-        for name, value in returns.items():
-            self.logger.record(f"eval/guide_return/{name}", value)
-        self.logger.record("train/evaluated_guide_weight", self.evaluated_guide.weight)
 
     def rate_component_actions(
         self, features: Features, outputs: PolicyOutputs | None = None, critic: ComponentCritics | None = None
@@ -1203,17 +970,27 @@ class MRF(OffPolicyAlgorithm):
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         """
-        Algorithm 1's gradient steps, with two documented deviations that avoid doing work twice and one
-        that keeps ``alpha_o`` bounded:
+        Algorithm 1's gradient steps: 1. the critics (Eq. 6), 2. the auxiliary policies (Eq. 7), 3. the lambda
+        calculator (Eq. 5 on Eq. 8), 4. the target policy (Eq. 8), 5. the temperatures (Eq. 9), 6. the target critics;
+        then one step beyond the paper, the transfer's critic-guided pull (``TransferConfig.guide_coef``).
 
-        - step 3 (``phi`` on ``L_pi_o + reg_coef * L_reg``) and step 4 (``theta_o`` on ``L_pi_o``) are one
-          simultaneous update from one evaluation of the loss, and step 2 (the auxiliary policies) shares
-          its backward pass: their parameters are disjoint, so each still gets exactly its own gradient;
+        Where the default (``transfer="guided"``) departs from the paper:
+
+        - step 4 is not Eq. 8: ``pi_o`` takes SAC's own loss on ``Q_o`` (in step 2's sum) plus the guided pull, and
+          Eq. 8 and Eq. 5 run every ``diagnostic_interval`` steps on detached outputs, so that step 3 trains the
+          lambda calculator for the diagnostics and the shaping report alone (``TransferConfig.objective``);
+        - step 1's target for ``Q_o`` is raised to the stored episode's return where known (``episode_return_bound``);
+        - auxiliary policies act part of the episodes (``_sample_action``), so the replay holds what they reach.
+
+        Deviations in every form, which avoid doing work twice or keep ``alpha_o`` bounded:
+
+        - steps 3 and 4 are one simultaneous update from one evaluation of the loss, and step 2 shares its
+          backward pass: their parameters are disjoint, so each still gets exactly its own gradient;
         - the temperatures (step 5) use the log-probabilities of the policy step's samples, and ``alpha_o``
           is then capped (``_cap_target_temperature``).
+
+        Nothing here plays an episode: every environment step is the rollout's, counted in ``num_timesteps``.
         """
-        if self.evaluated_guide is not None and self.evaluated_guide.due(self.num_timesteps):
-            self._evaluate_guide()
         self.policy.set_training_mode(True)
         optimizers = [self.actor.optimizer, self.critic.optimizer]
         if self.lambda_net is not None:
@@ -1247,32 +1024,35 @@ class MRF(OffPolicyAlgorithm):
             self.critic.requires_grad_(False)
             with self.critic.frozen_at(features.critic):
                 soft_values, expected_log_prob, outputs = self._soft_state_values(features, self.critic, ent_coef)
+                # 2. Eq. 7 (and, under objective="sac" or n = 0, SAC's own loss for pi_o on Q_o).
                 policy_loss = self._auxiliary_policy_loss(soft_values)
                 losses["actor_loss"].append(policy_loss.item())
-                bound = None
-                if self.n_auxiliary > 0:
-                    bound, regulariser, guidance_loss, step_diagnostics = (
-                        self._target_policy_loss(features, outputs, ent_coef)
-                        if self.target_objective == "bound"
-                        else self._sac_objective_terms(features, outputs, ent_coef, self._n_updates + gradient_step)
-                    )
-                    if bound is not None:
-                        policy_loss = policy_loss + bound + self.reg_coef * regulariser
-                        losses["distillation_loss"].append(bound.item())
-                        losses["similarity_loss"].append(regulariser.item())
-                    if guidance_loss is not None:
-                        policy_loss = policy_loss + guidance_loss
-                        losses["guidance_loss"].append(guidance_loss.item())
-                    for key, value in step_diagnostics.items():
-                        diagnostics[key].append(value.cpu().numpy())
+                step_diagnostics: dict[str, th.Tensor] = {}
+                distils = self._distils_at(self._n_updates + gradient_step)
+                if distils:
+                    # 3-4. Eq. 8 for pi_o and Eq. 5 for the lambda calculator. Under objective="sac" they read
+                    # detached policy outputs, so that they step the lambda calculator and move no policy.
+                    paper_objective = self.transfer.objective == "bound"
+                    distilled = outputs if paper_objective else type(outputs)(*(t.detach() for t in outputs))
+                    bound, regulariser, step_diagnostics = self._distillation_terms(features, distilled, ent_coef)
+                    policy_loss = policy_loss + bound + self.reg_coef * regulariser
+                    losses["distillation_loss"].append(bound.item())
+                    losses["similarity_loss"].append(regulariser.item())
+                # Transfer (beyond the paper): the critic-guided pull towards the auxiliary that Q_o rates best.
+                guidance_loss = self._guidance(features, outputs, step_diagnostics) if self.n_auxiliary > 0 else None
+                if guidance_loss is not None:
+                    policy_loss = policy_loss + guidance_loss
+                    losses["guidance_loss"].append(guidance_loss.item())
+                for key, value in step_diagnostics.items():
+                    diagnostics[key].append(value.cpu().numpy())
             self._check_finite("policy", policy_loss, data, gradient_step)
             self.actor.optimizer.zero_grad()
             if self.lambda_net is not None:
                 self.lambda_net.optimizer.zero_grad()
             policy_loss.backward()
             self.actor.optimizer.step()
-            # Under target_objective="sac" the lambda calculator has a loss on diagnostic steps only.
-            if self.lambda_net is not None and bound is not None:
+            # Under objective="sac" the lambda calculator has a loss on diagnostic steps only.
+            if self.lambda_net is not None and distils:
                 self.lambda_net.optimizer.step()
             self.critic.requires_grad_(True)
 
@@ -1294,7 +1074,7 @@ class MRF(OffPolicyAlgorithm):
 
         self._n_updates += gradient_steps
         ent_coefs = self._ent_coefs().cpu().numpy()
-        # Merged: under target_objective="sac", lambda's diagnostics stay those of the last diagnostic step.
+        # Merged: under objective="sac", lambda's diagnostics stay those of the last diagnostic step.
         self.fusion_stats = {
             **self.fusion_stats,
             **{key: np.mean(values, axis=0) for key, values in diagnostics.items()},
@@ -1426,7 +1206,6 @@ class MRF(OffPolicyAlgorithm):
             "critic_target",
             "lambda_net",
             "fusion_stats",
-            "guide_eval_env",
             "batch_norm_stats",
             "batch_norm_stats_target",
         ]

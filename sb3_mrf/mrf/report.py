@@ -1,23 +1,13 @@
 """The shaping report: what each shaping term did for the target policy, measured, with a verdict."""
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING
 
-import gymnasium as gym
 import numpy as np
 import torch as th
-from stable_baselines3.common.env_util import is_wrapped
-from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.type_aliases import GymEnv
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-from sb3_mrf.mrf.transfer import critic_guidance
-
-if TYPE_CHECKING:
-    from sb3_mrf.mrf.mrf import MRF
+from sb3_mrf.mrf.transfer import preferred_auxiliaries
 
 # A term is "adverse" when its critic's action gradient points against Q_o's: mean cosine at most this, unless
 # its own policy scores on r_o within RETURN_TOLERANCE (relative) of pi_o's. Once pi_o solves a task no state
@@ -30,8 +20,7 @@ RETURN_TOLERANCE = 0.1
 # -0.12, which the gradient alone reads as unused.
 ADVERSE_RETURN_GAP = 0.5
 # A term is "helpful" when not adverse and Q_o prefers its action to pi_o's, or its policy guided pi_o, on at
-# least this share of states, or its policy was ahead of pi_o's at this share of the evaluated guide's evaluations
-# (so that it pulled pi_o), or when its critic's action gradient agrees with Q_o's: mean cosine at least
+# least this share of states, or when its critic's action gradient agrees with Q_o's: mean cosine at least
 # HELPFUL_SIMILARITY, or when its policy's acting segments earned more r_o beyond Q_o's value of pi_o than
 # pi_o's own did, with Welch's t at least HELPFUL_LEAD_T, the one-sided 5% level of "earned more"
 # (SegmentAdvantages). The last is the only one that outlives the teaching: once pi_o has learnt what a term's
@@ -56,8 +45,6 @@ class ShapingTermReport:
         units (as ``Q_o`` learns it: normalised under ``VecNormalize``; NaN unless scheduled, or under 2 segments)
     :param acting_lead_t: Welch's t statistic of ``acting_lead``
     :param guide_share: its share of the guided states in the last ``train`` call (0 unless ``transfer="guided"``)
-    :param evaluated_pulls: its share of the evaluated guide's evaluations that found its policy ahead of ``pi_o``
-        on ``r_o``, so that it pulled (0 unless ``guide_eval_freq``)
     :param mean_lambda: its mean confidence ``lambda_i`` in the last ``train`` call
     :param similarity: the mean cosine of ``dQ_i/da`` and ``dQ_o/da`` in the last ``train`` call
     :param verdict: ``"helpful"``, ``"unused"`` or ``"adverse"`` (thresholds above, and in docs/mrf.md)
@@ -70,7 +57,6 @@ class ShapingTermReport:
     acting_lead: float
     acting_lead_t: float
     guide_share: float
-    evaluated_pulls: float
     mean_lambda: float
     similarity: float
     verdict: str
@@ -96,7 +82,6 @@ class ShapingReport:
             "acting",
             "acting lead (t)",
             "guidance",
-            "evaluated pulls",
             "lambda",
             "similarity",
             "verdict",
@@ -107,69 +92,12 @@ class ShapingReport:
                 row.name,
                 *(f"{value:.2f}" for value in (row.return_on_r_o, row.preferred, row.acting_share)),
                 "nan" if math.isnan(row.acting_lead) else f"{row.acting_lead:+.2f} ({row.acting_lead_t:+.1f})",
-                *(f"{value:.2f}" for value in (row.guide_share, row.evaluated_pulls, row.mean_lambda)),
+                *(f"{value:.2f}" for value in (row.guide_share, row.mean_lambda)),
                 f"{row.similarity:+.2f}",
                 row.verdict,
             ]
             lines.append(" | ".join(cells))
         return "\n".join(lines)
-
-
-def evaluate_components(model: "MRF", eval_env: GymEnv, n_eval_episodes: int = 5) -> dict[str, float]:
-    """
-    Every component's policy, deterministic, on ``eval_env`` (whose reward is ``r_o``): mean return by name.
-
-    Where the model learns under ``VecNormalize`` and ``eval_env`` is not one, its observations are normalised with
-    the training statistics, as the policies read them (its rewards stay raw).
-    """
-    training_normalization = model.get_vec_normalize_env()
-    if training_normalization is not None and not isinstance(eval_env, VecNormalize):
-        eval_env = normalized_like(training_normalization, eval_env)
-    returns = {}
-    for component, name in enumerate(model.component_names):
-        with model.policy.acting_as(component):
-            returns[name], _ = evaluate_policy(model, eval_env, n_eval_episodes=n_eval_episodes)
-    return {name: float(value) for name, value in returns.items()}
-
-
-def normalized_like(training: VecNormalize, env: GymEnv) -> VecNormalize:
-    """``env`` under a frozen ``VecNormalize`` that reads the training statistics, its rewards left raw."""
-    vec_env = env if isinstance(env, VecEnv) else DummyVecEnv([lambda: env])
-    normalized = VecNormalize(vec_env, training=False, norm_obs=training.norm_obs, norm_reward=False)
-    normalized.obs_rms, normalized.clip_obs, normalized.epsilon = training.obs_rms, training.clip_obs, training.epsilon
-    return normalized
-
-
-def monitored(env: GymEnv) -> GymEnv:
-    """As SB3's ``EvalCallback``: a gym env under a ``Monitor``, whose episode returns no other wrapper alters."""
-    if isinstance(env, gym.Env) and not is_wrapped(env, Monitor):
-        return Monitor(env)
-    return env
-
-
-def registered_eval_env(
-    training_env: VecEnv, seed: int | None, wrapper: Callable[[gym.Env], gym.Env] | None = None
-) -> Monitor | None:
-    """
-    A fresh copy of the training env's registered env, by its spec's id and kwargs only (the spec's recorded
-    wrappers include the zoo's ``Monitor`` and ``env_wrapper``), optionally under ``wrapper``, with a
-    ``Monitor`` on top. Shaping wrappers leave the reward alone, so its reward is ``r_o``. It is reset once with
-    ``seed``, as the zoo seeds its eval env, so that evaluations repeat.
-
-    None when the env is not registered, or when its sub-envs live in other processes (``SubprocVecEnv``): a spec
-    records its wrappers' arguments, a ``ShapingRewardWrapper``'s lambdas among them, and a worker that has to send
-    back what cannot be pickled dies.
-    """
-    in_process = training_env
-    while isinstance(in_process, VecEnvWrapper):
-        in_process = in_process.venv
-    if not isinstance(in_process, DummyVecEnv) or in_process.envs[0].spec is None:
-        return None
-    spec = in_process.envs[0].spec
-    env = gym.make(spec.id, **spec.kwargs)
-    eval_env = Monitor(wrapper(env) if wrapper else env)
-    eval_env.reset(seed=seed)
-    return eval_env
 
 
 def verdict(
@@ -179,7 +107,6 @@ def verdict(
     return_on_r_o: float = math.nan,
     target_return: float = math.nan,
     acting_lead_t: float = math.nan,
-    evaluated_pulls: float = 0.0,
 ) -> str:
     """
     ``"adverse"``, ``"helpful"`` or ``"unused"``, by the thresholds above.
@@ -190,7 +117,7 @@ def verdict(
     scores_as_pi_o = return_on_r_o >= target_return - RETURN_TOLERANCE * abs(target_return)  # False on NaN
     if similarity <= ADVERSE_SIMILARITY and not scores_as_pi_o:
         return "adverse"
-    guided = max(preferred, guide_share, evaluated_pulls) >= HELPFUL_SHARE
+    guided = max(preferred, guide_share) >= HELPFUL_SHARE
     taught = guided or acting_lead_t >= HELPFUL_LEAD_T  # False on a NaN lead
     if taught or similarity >= HELPFUL_SIMILARITY:
         return "helpful"
@@ -199,16 +126,16 @@ def verdict(
     return "unused"
 
 
-def preferred_shares(model: "MRF", n_states: int = REPORT_STATES) -> np.ndarray:
+def preferred_shares(model: OffPolicyAlgorithm, n_states: int = REPORT_STATES) -> np.ndarray:
     """The share of replay states where ``Q_o`` prefers each auxiliary's action to ``pi_o``'s ``[m]``."""
     data = model.replay_buffer.sample(min(n_states, model.replay_buffer.size()), env=model._vec_normalize_env)
     model.policy.set_training_mode(False)  # as `predict`: BatchNorm and Dropout of the extractors in eval mode
     with th.no_grad():
         ratings = model.rate_component_actions(model.policy.features(data.observations))  # [C, B]
-    return critic_guidance(ratings, model.guide_coef, model.guide_margin).preferred.mean(dim=1).cpu().numpy()
+    return preferred_auxiliaries(ratings).float().mean(dim=1).cpu().numpy()
 
 
-def shaping_report(model: "MRF", component_returns: dict[str, float] | None = None) -> ShapingReport:
+def shaping_report(model: OffPolicyAlgorithm, component_returns: dict[str, float] | None = None) -> ShapingReport:
     """
     Measure every auxiliary component of a trained ``model``: see ``ShapingTermReport``.
 
@@ -225,8 +152,6 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
     acting = schedule.acting_shares()[:-1] if schedule is not None else np.zeros(n_aux)
     lead, lead_t = schedule.advantages.lead_over_target() if schedule is not None else (nan, nan)
     guidance = stats.get("guide_share", np.zeros(n_aux))
-    guide = model.evaluated_guide
-    pulls = guide.pull_shares() if guide is not None else np.zeros(n_aux)
     preferred = preferred_shares(model) if model.replay_buffer.size() > 0 else nan
     similarity = stats.get("similarity", nan)
     target_return = float(returns.get("target", math.nan))
@@ -234,7 +159,7 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
     for i, name in enumerate(model.auxiliary_names):
         row_return, row_preferred = float(returns.get(name, math.nan)), float(preferred[i])
         row_guidance, row_similarity = float(guidance[i]), float(similarity[i])
-        row_lead_t, row_pulls = float(lead_t[i]), float(pulls[i])
+        row_lead_t = float(lead_t[i])
         rows.append(
             ShapingTermReport(
                 name=name,
@@ -244,12 +169,9 @@ def shaping_report(model: "MRF", component_returns: dict[str, float] | None = No
                 acting_lead=float(lead[i]),
                 acting_lead_t=row_lead_t,
                 guide_share=row_guidance,
-                evaluated_pulls=row_pulls,
                 mean_lambda=float(stats.get("lambda", nan)[i]),
                 similarity=row_similarity,
-                verdict=verdict(
-                    row_preferred, row_guidance, row_similarity, row_return, target_return, row_lead_t, row_pulls
-                ),
+                verdict=verdict(row_preferred, row_guidance, row_similarity, row_return, target_return, row_lead_t),
             )
         )
     return ShapingReport(target_return, tuple(rows))

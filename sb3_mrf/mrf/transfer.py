@@ -1,40 +1,213 @@
 """How the target policy inherits the auxiliary policies' skills, beyond the paper (docs/mrf.md, "Transfer").
 
 Eq. 8 alone cannot transfer: with ``sum_i lambda_i q_i = Q_o`` its bound is SAC's objective on ``Q_o`` plus a gap
-``E_{a ~ pi_o} KL(lambda || rho) >= 0`` that the lambda calculator drives to zero, and only ``pi_o`` acts. Two
-mechanisms under which ``r_o``'s optimum stays the optimum fix this:
+``E_{a ~ pi_o} KL(lambda || rho) >= 0`` that the lambda calculator drives to zero, and only ``pi_o`` acts. Three
+mechanisms under which ``r_o``'s optimum stays the optimum fix this, each a field of ``TransferConfig``:
 
 - critic-guided distillation (CUP, Zhang et al. 2022; the Q-filter of Nair et al. 2018): ``pi_o`` is pulled
   towards an auxiliary policy only where the target critic ``Q_o``, learned on ``r_o`` alone, rates that policy's
-  action above ``pi_o``'s own, and the pull fades as the preference does; with ``EvaluatedGuide``, also on every
-  state towards an auxiliary policy whose evaluated return on ``r_o`` beats ``pi_o``'s;
+  action above ``pi_o``'s own, and the pull fades as the preference does (``guide_coef``);
 - scheduled behaviour (SAC-X, Riedmiller et al. 2018): segments of each episode are acted by an auxiliary
-  policy, so that what it can reach enters the shared replay buffer and ``Q_o`` learns its value;
-- and, in ``MRF._best_policy_bootstrap``, the target critic's bootstrap over the set of policies, so that ``Q_o``
-  values what an auxiliary policy reaches, and not only what ``pi_o`` does from the next state on.
+  policy, so that what it can reach enters the shared replay buffer and ``Q_o`` learns its value (``behaviour``);
+- the episode-return bound (self-imitation, Oh et al. 2018): ``Q_o``'s target is at least the return on ``r_o``
+  that a stored episode collected from that step, so a goal that an auxiliary reached is valued at once
+  (``episode_return_bound``).
+
+Every one of them acts on the training stream alone: none plays an episode outside ``num_timesteps``.
 """
 
-from typing import NamedTuple
+import dataclasses
+import warnings
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 import torch as th
 from stable_baselines3.common.utils import LinearSchedule
 
-TRANSFERS = ("paper", "guided")
-# What each `transfer` sets where MRF's other transfer options are left at None: under "guided" the recommended set
-# (docs/mrf.md, "Transfer"; an auxiliary acts to its episode's end by BehaviourSchedule's default), under "paper" the
-# paper's Algorithm 1 with Eq. 8 as it is.
-TRANSFER_DEFAULTS = {
-    "guided": {
-        "behaviour": "scheduled",
-        "target_objective": "sac",
-        "episode_return_bound": True,
-        "guide_eval_freq": 1000,
-    },
-    "paper": {"behaviour": "target", "target_objective": "bound", "episode_return_bound": False, "guide_eval_freq": 0},
+# The relative preference of Q_o below which a state is not guided, nor an auxiliary "preferred" (critic_guidance):
+# near-identical actions are not "better". A 10% margin did worse on 3 of 4 Lunar Lander seeds (docs/experiments.md).
+GUIDE_MARGIN = 0.01
+
+
+@dataclasses.dataclass(frozen=True)
+class TransferConfig:
+    """
+    How ``pi_o`` learns from the auxiliary policies: MRF's ``transfer`` argument (docs/mrf.md, "Transfer").
+
+    ``TransferConfig()`` is MRF's default, the same as ``TransferConfig.guided()`` and ``transfer="guided"``;
+    ``TransferConfig.paper()`` (``transfer="paper"``) is the paper's Algorithm 1 with Eq. 8 as it is. A dict passed as
+    ``transfer`` is ``TransferConfig(**dict)``, which is how a zoo yml entry sets it. With no auxiliary component
+    (``n = 0``) nothing is transferred, whatever the config: MRF is then SAC.
+
+    :param objective: what trains ``pi_o``: ``"sac"``, SAC's own loss on ``Q_o`` (Eq. 8 equals it up to a gap that
+        lambda drives to zero; lambda, Eq. 5 and the fusion are then computed every ``diagnostic_interval`` gradient
+        steps for the diagnostics and the shaping report alone), or ``"bound"``, Eq. 8 (the paper)
+    :param guide_coef: the largest weight ``beta`` of the critic-guided pull ``beta(s) KL(pi_o || pi_g)`` towards the
+        auxiliary policy ``g`` whose action ``Q_o`` rates highest, where it rates it above ``pi_o``'s own
+        (``critic_guidance``); 0: no pull
+    :param behaviour: which policies act during training: ``"scheduled"``, segments acted by an auxiliary policy
+        (``BehaviourSchedule``), or ``"target"``, ``pi_o`` alone (the paper). ``predict`` always acts with ``pi_o``
+    :param episode_return_bound: raise ``Q_o``'s Eq. 6 target to the discounted return on ``r_o`` that the stored
+        episode collected from that step, where the episode ended at a terminal state (``MRF._episode_return_bound``)
+    :param segment_length: steps per segment that ``pi_o`` acts, under ``behaviour="scheduled"``
+    :param auxiliary_segment_length: steps per segment that an auxiliary acts; None: to the episode's end
+    :param initial_share: the auxiliaries' share of the segments at the start of training
+    :param final_share: their share after annealing
+    :param anneal_fraction: the fraction of training over which the share anneals linearly
+    :param greedy_fraction: the part of the auxiliaries' share given to the one that ``Q_o`` rates best
+    :param diagnostic_interval: under ``objective="sac"``, the gradient steps between two computations of lambda,
+        Eq. 5 and the fusion, which feed ``MRF.fusion_stats`` and the shaping report
+    """
+
+    objective: str = "sac"
+    guide_coef: float = 10.0
+    behaviour: str = "scheduled"
+    episode_return_bound: bool = True
+    segment_length: int = 100
+    auxiliary_segment_length: int | None = None
+    initial_share: float = 0.5
+    final_share: float = 0.1
+    anneal_fraction: float = 0.5
+    greedy_fraction: float = 0.5
+    diagnostic_interval: int = 250
+
+    OBJECTIVES: ClassVar[tuple[str, ...]] = ("sac", "bound")
+    BEHAVIOURS: ClassVar[tuple[str, ...]] = ("scheduled", "target")
+    PRESETS: ClassVar[tuple[str, ...]] = ("guided", "paper")
+
+    def __post_init__(self) -> None:
+        if self.objective not in self.OBJECTIVES:
+            raise ValueError(
+                f"objective must be one of {self.OBJECTIVES} ('sac' is SAC's own loss on Q_o, 'bound' the paper's "
+                f"Eq. 8), got {self.objective!r}"
+            )
+        if self.behaviour not in self.BEHAVIOURS:
+            raise ValueError(
+                f"behaviour must be one of {self.BEHAVIOURS} ('target': pi_o acts alone), got {self.behaviour!r}"
+            )
+        if not (isinstance(self.guide_coef, int | float) and np.isfinite(self.guide_coef) and self.guide_coef >= 0):
+            raise ValueError(f"guide_coef must be a finite number >= 0 (0: no guided pull), got {self.guide_coef!r}")
+        if not isinstance(self.episode_return_bound, bool | np.bool_):
+            raise ValueError(f"episode_return_bound must be True or False, got {self.episode_return_bound!r}")
+        lengths = {"segment_length": self.segment_length, "auxiliary_segment_length": self.auxiliary_segment_length}
+        for name, length in lengths.items():
+            optional = name == "auxiliary_segment_length" and length is None  # None: to the episode's end
+            if not (optional or (isinstance(length, int | np.integer) and length >= 1)):
+                raise ValueError(f"{name} must be a whole number of steps >= 1, got {length!r}")
+        for name in ("initial_share", "final_share"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ValueError(
+                    f"{name} must lie in [0, 1), so that pi_o keeps a share of the acting; got {getattr(self, name)}"
+                )
+        if self.final_share > self.initial_share:
+            raise ValueError(f"final_share ({self.final_share}) must not exceed initial_share ({self.initial_share})")
+        if not 0.0 < self.anneal_fraction <= 1.0:
+            raise ValueError(f"anneal_fraction must lie in (0, 1], got {self.anneal_fraction}")
+        if not 0.0 <= self.greedy_fraction <= 1.0:
+            raise ValueError(f"greedy_fraction must lie in [0, 1], got {self.greedy_fraction}")
+        if not (isinstance(self.diagnostic_interval, int | np.integer) and self.diagnostic_interval >= 1):
+            raise ValueError(
+                f"diagnostic_interval must be a whole number of gradient steps >= 1, got {self.diagnostic_interval!r}"
+            )
+
+    @classmethod
+    def guided(cls, **overrides) -> "TransferConfig":
+        """MRF's default: SAC's loss on ``Q_o``, the critic-guided pull, scheduled behaviour and the return bound."""
+        return cls(**overrides)
+
+    @classmethod
+    def paper(cls, **overrides) -> "TransferConfig":
+        """The paper's form: Eq. 8 trains ``pi_o``, which acts alone; nothing beyond the paper."""
+        return cls(
+            **{
+                "objective": "bound",
+                "guide_coef": 0.0,
+                "behaviour": "target",
+                "episode_return_bound": False,
+                **overrides,
+            }
+        )
+
+    @classmethod
+    def from_argument(cls, transfer: "str | TransferConfig | dict") -> "TransferConfig":
+        """MRF's ``transfer`` argument as a config: a preset's name, a config, or a dict of its fields."""
+        if isinstance(transfer, cls):
+            return transfer
+        if isinstance(transfer, dict):
+            unknown = sorted(set(transfer) - {field.name for field in dataclasses.fields(cls)})
+            if unknown:
+                raise ValueError(
+                    f"transfer has no field(s) {unknown}: a dict passed as transfer holds TransferConfig fields, "
+                    f"{[field.name for field in dataclasses.fields(cls)]}"
+                )
+            return cls(**transfer)
+        if transfer in cls.PRESETS:
+            return getattr(cls, transfer)()
+        raise ValueError(
+            f"transfer must be one of {cls.PRESETS} ('guided' is the default, 'paper' the paper's form), a "
+            f"TransferConfig, or a dict of its fields; got {transfer!r}"
+        )
+
+    @property
+    def guided_pull(self) -> bool:
+        """Whether ``pi_o`` is pulled towards the auxiliary that ``Q_o`` rates best."""
+        return self.guide_coef > 0
+
+    @property
+    def scheduled(self) -> bool:
+        """Whether auxiliary policies act segments of the training episodes."""
+        return self.behaviour == "scheduled"
+
+
+# Options that models saved before TransferConfig stored one by one, and that measurement retired (docs/experiments.md
+# names the commit, e3d1702, that still has them), each with the value under which it changed nothing.
+RETIRED_OPTIONS = {
+    "target_bootstrap": "own",
+    "target_gamma": None,
+    "reg_norm": "squared",
+    "guide_margin": GUIDE_MARGIN,
+    "guide_eval_freq": 0,
+    "guide_eval_memory": 0.0,
 }
-BEHAVIOURS = ("target", "scheduled")
-TARGET_BOOTSTRAPS = ("own", "best")
+# Saved attributes of those models that belong to no option any more.
+RETIRED_ATTRIBUTES = ("guide_eval_by_default", "guide_eval_episodes", "guide_eval_env", "evaluated_guide")
+
+
+def transfer_from_saved_options(attributes: dict) -> TransferConfig:
+    """
+    The ``TransferConfig`` of a model saved before it existed (sb3-mrf at e3d1702 and earlier), whose ``transfer``
+    was ``"guided"`` or ``"paper"`` and whose transfer options were attributes of their own. Those attributes are
+    removed from ``attributes`` (a loaded model's ``__dict__``); a retired option that was set away from its neutral
+    value is named in a warning, since the loaded model now trains without it.
+    """
+    preset = attributes.pop("transfer")
+    fields = {
+        "objective": attributes.pop("target_objective", None),
+        "behaviour": attributes.pop("behaviour", None),
+        "episode_return_bound": attributes.pop("episode_return_bound", None),
+        "diagnostic_interval": attributes.pop("diagnostic_interval", None),
+        # Under the old "paper" preset nothing was guided, whatever guide_coef said.
+        "guide_coef": attributes.pop("guide_coef", None) if preset == "guided" else 0.0,
+    }
+    schedule = dict(attributes.pop("behaviour_kwargs", None) or {})
+    preferred_share = schedule.pop("preferred_share", 0.0)
+    for name in ("preference_margin", "discount"):  # set by MRF from guide_margin and gamma, not by the user
+        schedule.pop(name, None)
+    retired = {name: attributes.pop(name, neutral) for name, neutral in RETIRED_OPTIONS.items()}
+    for name in RETIRED_ATTRIBUTES:
+        attributes.pop(name, None)
+    dropped = [f"{name}={value!r}" for name, value in retired.items() if value != RETIRED_OPTIONS[name]]
+    if preferred_share:
+        dropped.append(f"behaviour_kwargs['preferred_share']={preferred_share!r}")
+    if dropped:
+        warnings.warn(
+            f"This model was saved with options that sb3-mrf no longer has: {', '.join(dropped)}. Its policies load "
+            "as saved and predict as before; further training goes on without those options. To reproduce the "
+            "original run, use sb3-mrf at commit e3d1702 (docs/experiments.md).",
+            stacklevel=4,
+        )
+    chosen = {name: value for name, value in {**fields, **schedule}.items() if value is not None}
+    return dataclasses.replace(TransferConfig.from_argument(preset), **chosen)
 
 
 class Guidance(NamedTuple):
@@ -45,27 +218,41 @@ class Guidance(NamedTuple):
     preferred: th.Tensor  # [m, B], float: Q_o prefers auxiliary i's action to pi_o's by more than the margin
 
 
-def critic_guidance(ratings: th.Tensor, coef: float, margin: float) -> Guidance:
+def relative_preference(ratings: th.Tensor) -> th.Tensor:
+    """
+    ``p_i(s) = (Q_o(s, a_i) - Q_o(s, a_o)) / mean |Q_o(s, a_o)|``: how much ``Q_o`` prefers each auxiliary's action to
+    ``pi_o``'s, relative to the batch's mean ``|Q_o|``, so that one margin and one ``coef`` serve any reward scale.
+
+    :param ratings: ``Q_o(s, a_c)`` for every component ``c``, auxiliaries first and ``pi_o`` last ``[C, B]``; detached
+    :return: ``[m, B]``
+    """
+    own = ratings[-1]  # [B]
+    return (ratings[:-1] - own) / own.abs().mean().clamp(min=1e-6)
+
+
+def preferred_auxiliaries(ratings: th.Tensor, margin: float = GUIDE_MARGIN) -> th.Tensor:
+    """Where ``Q_o`` prefers each auxiliary's action to ``pi_o``'s by more than ``margin``, relative ``[m, B]``."""
+    return relative_preference(ratings) > margin
+
+
+def critic_guidance(ratings: th.Tensor, coef: float, margin: float = GUIDE_MARGIN) -> Guidance:
     """
     The guide and its weight, from the target critic's rating of every component's action.
 
-    The guide is ``g(s) = argmax_i Q_o(s, a_i)`` over the auxiliaries. Its preference over ``pi_o`` is relative to
-    the batch's mean ``|Q_o(s, a_o)|``, so that one ``coef`` and ``margin`` serve any reward scale:
-    ``p(s) = (Q_o(s, a_g) - Q_o(s, a_o)) / mean |Q_o(s, a_o)|``, and
-    ``beta(s) = coef * clip((p(s) - margin) / margin, 0, 1)``. ``beta`` is 0 up to the margin (near-identical actions
-    are not "better"), grows with the preference to ``coef`` at twice the margin, and falls back to 0 as ``pi_o``
-    catches up: at ``Q_o``'s optimum nothing pulls. (A first design, ``coef * clip(p - margin, 0, 1)``, reached
-    ``coef`` only at a preference of the whole mean ``|Q_o|``, so it barely pulled: on Mountain Car, with a goal
-    worth +100, ``pi_o`` stayed below 0 at 20k steps on the two seeds tried.)
+    The guide is ``g(s) = argmax_i Q_o(s, a_i)`` over the auxiliaries, and with ``p(s)`` its ``relative_preference``
+    over ``pi_o``, ``beta(s) = coef * clip((p(s) - margin) / margin, 0, 1)``. ``beta`` is 0 up to the margin
+    (near-identical actions are not "better"), grows with the preference to ``coef`` at twice the margin, and falls
+    back to 0 as ``pi_o`` catches up: at ``Q_o``'s optimum nothing pulls. (A first design,
+    ``coef * clip(p - margin, 0, 1)``, reached ``coef`` only at a preference of the whole mean ``|Q_o|``, so it
+    barely pulled: on Mountain Car, with a goal worth +100, ``pi_o`` stayed below 0 at 20k steps on the two seeds
+    tried.)
 
-    :param ratings: ``Q_o(s, a_c)`` for every component ``c``, auxiliaries first and ``pi_o`` last ``[C, B]``
-        (Discrete: ``E_{a ~ pi_c} Q_o(s, a)``); detached
+    :param ratings: ``Q_o(s, a_c)`` for every component ``c`` at ``pi_c``'s mode, auxiliaries first and ``pi_o``
+        last ``[C, B]``; detached
     :param coef: the largest weight ``beta``
     :param margin: the relative preference below which a state is not guided
     """
-    own = ratings[-1]  # [B]
-    scale = own.abs().mean().clamp(min=1e-6)
-    preference = (ratings[:-1] - own) / scale  # [m, B]
+    preference = relative_preference(ratings)  # [m, B]
     best_preference, guide = preference.max(dim=0)  # [B], [B]
     return Guidance(guide, guide_weight(best_preference, coef, margin), (preference > margin).to(ratings.dtype))
 
@@ -85,167 +272,40 @@ def guided_distillation_loss(kl_to_aux: th.Tensor, guidance: Guidance) -> th.Ten
     return (guidance.weight * kl_to_guide).mean()
 
 
-class EvaluatedGuide:
-    """
-    A guide for the whole policy, from periodic evaluations on ``r_o``: the auxiliary whose return beats ``pi_o``'s.
-
-    ``critic_guidance`` rates one action at a time. Where one step changes little, ``Q_o`` rates every action of a
-    state nearly alike, and cannot see what a whole policy does: on the paper's Mountain Car (``gamma`` 0.9999)
-    ``Q_o`` rated both auxiliaries' actions within 0.5% of ``pi_o``'s at every state of their rollouts, under the 1%
-    margin, while both auxiliary policies reached the goal (93.5 and 55.1 on ``r_o``) and ``pi_o`` idled at the
-    bottom (-14.5). An evaluation compares the policies themselves. Where the best auxiliary's deterministic return
-    on ``r_o`` beats ``pi_o``'s by more than ``margin``, relative to the larger of the two magnitudes, ``pi_o`` is
-    pulled towards it on every state, with ``guide_weight``'s ramp, until an evaluation finds ``pi_o`` as good. At
-    ``r_o``'s optimum no auxiliary's return beats ``pi_o``'s, so nothing pulls.
-
-    With ``memory`` above 0 the lead is taken from each policy's exponential moving average of its evaluations,
-    ``R_bar <- memory * R_bar + (1 - memory) * R`` (the first evaluation sets it), instead of the last evaluation
-    alone. Where a policy reaches the goal on some episodes only, a few episodes' returns swing by more than the
-    lead, and one evaluation that finds no lead halves the pull (docs/mrf.md, "Transfer"). The average also keeps the
-    pull on for a few evaluations after ``pi_o`` first matches the guide, while ``Q_o`` learns what ``pi_o`` now does.
-
-    :param n_auxiliary: ``m``
-    :param eval_freq: environment steps between evaluations
-    :param margin: the relative lead of an auxiliary's return over ``pi_o``'s below which nothing pulls
-    :param decay: the factor of the last pull at each evaluation that finds no lead
-    :param memory: the weight of the past in each policy's average evaluated return (0: the last evaluation alone)
-    """
-
-    def __init__(self, n_auxiliary: int, eval_freq: int, margin: float = 0.1, decay: float = 0.5, memory: float = 0.0):
-        if not (isinstance(eval_freq, int | np.integer) and eval_freq >= 1):
-            raise ValueError(f"eval_freq must be a whole number of steps >= 1, got {eval_freq!r}")
-        if not 0.0 < margin < 1.0:
-            raise ValueError(f"margin must lie in (0, 1), got {margin}")
-        for name, value in (("decay", decay), ("memory", memory)):
-            if not 0.0 <= value < 1.0:
-                raise ValueError(f"{name} must lie in [0, 1), got {value}")
-        self.eval_freq, self.margin, self.decay, self.memory = int(eval_freq), margin, decay, memory
-        self.next_evaluation = self.eval_freq
-        self.guide, self.weight = 0, 0.0  # the auxiliary that pulls pi_o on every state, and its weight beta
-        self.returns: np.ndarray | None = None  # every component's return at the last evaluation, pi_o last
-        self.average_returns: np.ndarray | None = None  # their moving averages, which decide the lead
-        self.evaluations = 0
-        self.pulls = np.zeros(n_auxiliary, dtype=np.int64)  # per auxiliary, the evaluations that found it ahead
-
-    def due(self, num_timesteps: int) -> bool:
-        """Whether an evaluation is due at ``num_timesteps``."""
-        return num_timesteps >= self.next_evaluation
-
-    def update(self, returns: np.ndarray, coef: float, num_timesteps: int) -> None:
-        """
-        Take an evaluation's returns on ``r_o``, every component's, ``pi_o`` last ``[C]``, and schedule the next one.
-
-        :param coef: the largest weight ``beta`` (MRF passes its ``guide_coef``)
-        """
-        self.returns = np.asarray(returns, dtype=np.float64)
-        if self.average_returns is None:
-            self.average_returns = self.returns.copy()
-        else:
-            self.average_returns = self.memory * self.average_returns + (1.0 - self.memory) * self.returns
-        averages = self.average_returns
-        own, best = averages[-1], int(np.argmax(averages[:-1]))
-        preference = (averages[best] - own) / max(abs(averages[best]), abs(own), 1e-6)
-        weight = float(guide_weight(th.tensor(preference), coef, self.margin))
-        self.evaluations += 1
-        if weight >= self.decay * self.weight:
-            self.guide, self.weight = best, weight
-            self.pulls[best] += weight > 0.0
-        else:  # pi_o has caught up: the pull fades, so that Q_o learns what pi_o now does before SAC's loss moves it
-            self.weight *= self.decay
-        self.next_evaluation = num_timesteps + self.eval_freq
-
-    def pull_shares(self) -> np.ndarray:
-        """Each auxiliary's share of the evaluations so far that found it ahead of ``pi_o`` ``[m]`` (0 before any)."""
-        return self.pulls / max(self.evaluations, 1)
-
-    def overlay(self, guidance: Guidance) -> Guidance:
-        """``guidance`` with this guide and weight on every state where it outweighs the critic's guide."""
-        if self.weight == 0.0:
-            return guidance
-        outweighs = guidance.weight < self.weight  # [B]
-        guide = th.where(outweighs, th.full_like(guidance.guide, self.guide), guidance.guide)
-        weight = th.where(outweighs, th.full_like(guidance.weight, self.weight), guidance.weight)
-        return Guidance(guide, weight, guidance.preferred)
-
-
 class BehaviourSchedule:
     """
     Which policy acts in each sub-env: ``pi_o`` or an auxiliary policy, chosen afresh every segment.
 
     A segment is ``segment_length`` steps when ``pi_o`` acts it and ``auxiliary_segment_length`` when an auxiliary
-    does, or the rest of an episode, by default an auxiliary's. At a segment's start the auxiliaries
-    together get the share ``auxiliary_share(progress)``, annealed linearly from ``initial_share`` to
-    ``final_share`` over the first ``anneal_fraction`` of training; ``pi_o`` keeps the rest, at least
-    ``1 - initial_share``. Within the auxiliaries' share, ``greedy_fraction`` goes to the auxiliary whose action
-    the target critic rates highest at the segment's start state, the rest is uniform over the auxiliaries. The
-    rating does not need a policy to have been chosen before, and the uniform part keeps every auxiliary tried
-    while ``Q_o`` has not yet seen the task's reward. ``pi_o`` is left out of the rating: while ``Q_o`` cannot
-    tell the policies apart its argmax is noise, and giving that noise to ``pi_o`` starves the auxiliaries.
+    does, or the rest of an episode, by default an auxiliary's (``TransferConfig``). In a sparse task a goal needs one
+    policy's steps in a row: on Mountain Car, with auxiliary segments of 100 steps, one seed failed with both
+    auxiliary policies at 93 on ``r_o``. Where the task's reward needs two skills in turn, short segments compose
+    them: on Hungry-Thirsty (drink, then walk to the food and eat) 20 steps, for ``pi_o`` too.
 
-    Where ``Q_o`` does prefer the best-rated auxiliary's action to ``pi_o``'s, by more than ``preference_margin``
-    relative to ``|Q_o(s, a_o)|``, the auxiliaries' share is at least ``preferred_share`` whatever the annealing:
-    acting by the policy ``Q_o`` rates best is policy improvement on ``r_o``, and the share falls back to the
-    annealed one as ``pi_o`` catches up. A skill an auxiliary learns late in the annealing then still reaches the
-    buffer while ``pi_o`` lacks it.
+    At a segment's start the auxiliaries together get the share ``auxiliary_share(progress)``, annealed linearly
+    from ``initial_share`` to ``final_share`` over the first ``anneal_fraction`` of training; ``pi_o`` keeps the
+    rest. Within the auxiliaries' share, ``greedy_fraction`` goes to the auxiliary whose action the target critic
+    rates highest at the segment's start state, the rest is uniform over the auxiliaries. The rating does not need
+    a policy to have been chosen before, and the uniform part keeps every auxiliary tried while ``Q_o`` has not yet
+    seen the task's reward. ``pi_o`` is left out of the rating: while ``Q_o`` cannot tell the policies apart its
+    argmax is noise, and giving that noise to ``pi_o`` starves the auxiliaries.
 
     :param n_envs: sub-envs
     :param n_auxiliary: ``m``
-    :param segment_length: steps per segment that ``pi_o`` acts
-    :param auxiliary_segment_length: steps per segment that an auxiliary acts; None (default): to the episode's end.
-        In a sparse task a goal needs one policy's steps in a row, and ``pi_o``'s segments still start every
-        episode. On Mountain Car, with segments of 100 steps, one seed failed with both auxiliary policies at 93 on
-        ``r_o``. Where the task's reward needs two skills in turn, short segments compose them: on Hungry-Thirsty
-        (drink, then walk to the food and eat) 20 steps, for ``pi_o`` too (``docs/mrf.md``, "Transfer")
-    :param initial_share: the auxiliaries' share at the start of training
-    :param final_share: their share after annealing
-    :param anneal_fraction: the fraction of training over which the share anneals
-    :param greedy_fraction: the part of the auxiliaries' share given to the best-rated component
-    :param preferred_share: the auxiliaries' least share at start states where ``Q_o`` prefers an auxiliary
-        (0: the annealed share everywhere)
-    :param preference_margin: the relative preference above which an auxiliary is preferred (MRF passes its
-        ``guide_margin``)
+    :param config: the segments' lengths and shares
     :param discount: the discount of the segments' returns in ``advantages`` (MRF passes its ``gamma``)
     :param seed: seed of the schedule's own random generator
     """
 
     def __init__(
-        self,
-        n_envs: int,
-        n_auxiliary: int,
-        segment_length: int = 100,
-        auxiliary_segment_length: int | None = None,
-        initial_share: float = 0.5,
-        final_share: float = 0.1,
-        anneal_fraction: float = 0.5,
-        greedy_fraction: float = 0.5,
-        preferred_share: float = 0.0,
-        preference_margin: float = 0.01,
-        discount: float = 0.99,
-        seed: int | None = None,
+        self, n_envs: int, n_auxiliary: int, config: TransferConfig, discount: float = 0.99, seed: int | None = None
     ):
-        lengths = {"segment_length": segment_length, "auxiliary_segment_length": auxiliary_segment_length}
-        for name, length in lengths.items():
-            if length is not None and length < 1:
-                raise ValueError(f"{name} must be at least 1 step, got {length}")
-        shares = (("initial_share", initial_share), ("final_share", final_share), ("preferred_share", preferred_share))
-        for name, value in shares:
-            if not 0.0 <= value < 1.0:
-                raise ValueError(f"{name} must lie in [0, 1), so that pi_o keeps a share of the acting; got {value}")
-        if final_share > initial_share:
-            raise ValueError(f"final_share ({final_share}) must not exceed initial_share ({initial_share})")
-        if not 0.0 < anneal_fraction <= 1.0:
-            raise ValueError(f"anneal_fraction must lie in (0, 1], got {anneal_fraction}")
-        if not 0.0 <= greedy_fraction <= 1.0:
-            raise ValueError(f"greedy_fraction must lie in [0, 1], got {greedy_fraction}")
-        if preference_margin < 0.0:
-            raise ValueError(f"preference_margin must be at least 0, got {preference_margin}")
         if not 0.0 <= discount <= 1.0:
             raise ValueError(f"discount must lie in [0, 1], got {discount}")
         self.n_auxiliary = n_auxiliary
-        self.segment_length, self.auxiliary_segment_length = segment_length, auxiliary_segment_length
-        self.initial_share, self.final_share = initial_share, final_share
-        self.anneal_fraction, self.greedy_fraction = anneal_fraction, greedy_fraction
-        self.preferred_share, self.preference_margin = preferred_share, preference_margin
+        self.segment_length, self.auxiliary_segment_length = config.segment_length, config.auxiliary_segment_length
+        self.initial_share, self.final_share = config.initial_share, config.final_share
+        self.anneal_fraction, self.greedy_fraction = config.anneal_fraction, config.greedy_fraction
         self.rng = np.random.default_rng(seed)
         self.advantages = SegmentAdvantages(n_auxiliary + 1, discount)
         self.start_segments(n_envs)
@@ -274,15 +334,13 @@ class BehaviourSchedule:
             ``[C, E]``
         :return: ``[E, C]``, ``pi_o`` last, rows summing to 1
         """
-        own = ratings[-1]  # [E]
+        n_starts = ratings.shape[1]
         best_auxiliary = ratings[:-1].argmax(axis=0)  # [E]
-        preference = (ratings[:-1].max(axis=0) - own) / np.maximum(np.abs(own), 1e-6)  # [E]
-        annealed = self.auxiliary_share(progress_remaining)
-        share = np.where(preference > self.preference_margin, max(annealed, self.preferred_share), annealed)  # [E]
-        probabilities = np.zeros((len(own), self.n_auxiliary + 1))
+        share = self.auxiliary_share(progress_remaining)
+        probabilities = np.zeros((n_starts, self.n_auxiliary + 1))
         probabilities[:, -1] = 1.0 - share
-        probabilities[:, :-1] += (share * (1.0 - self.greedy_fraction) / self.n_auxiliary)[:, None]
-        probabilities[np.arange(len(own)), best_auxiliary] += share * self.greedy_fraction
+        probabilities[:, :-1] += share * (1.0 - self.greedy_fraction) / self.n_auxiliary
+        probabilities[np.arange(n_starts), best_auxiliary] += share * self.greedy_fraction
         return probabilities
 
     def segment_starts(self) -> np.ndarray:
