@@ -2,8 +2,9 @@
 #
 # Starting points from the zoo's own SAC configs (hyperparams/sac.yml of rl_zoo3 2.9), adapted to MRF:
 # each auxiliary component is one SAC learner, so gradient steps cost about (n_shaping + 1) times SAC's.
-# Every entry runs MRF's default, the recommended set (transfer: 'guided'; docs/mrf.md, "Transfer"). Add
-# --hyperparams transfer:"'paper'" for the paper's form, where kl_coef (Eq. 8's KL weight) is also an option.
+# Every entry runs MRF's default (transfer: 'guided'; docs/mrf.md, "Transfer"); an entry's `transfer:` dict changes
+# TransferConfig fields of it. Add --hyperparams transfer:"'paper'" for the paper's form, where kl_coef (Eq. 8's KL
+# weight) is also an option.
 # Knobs MRF adds to SAC: reg_coef (Eq. 5 regulariser weight, 0 = "basic MRF"), fusion ("q" or
 # "advantage"), original_reward_auxiliary (an extra f = 0 component), critic_diversity_coef (EDAC term); under the
 # default, reg_coef and fusion feed the lambda diagnostics and the shaping report, not pi_o.
@@ -51,7 +52,7 @@ HungryThirsty-v0:
   # end of the episode (MRF's default) the first meal came after 154-180k steps on 2 of 3 seeds and never on the
   # third; with these segments it came within 5.6-16.6k steps on 5/5 seeds, and pi_o ate from 40-60k on
   # (docs/results.md)
-  behaviour_kwargs: {segment_length: 20, auxiliary_segment_length: 20}
+  transfer: {segment_length: 20, auxiliary_segment_length: 20}
   callback: sb3_mrf.LambdaLoggerCallback
   learning_rate: !!float 3e-4
   buffer_size: 200000
@@ -101,15 +102,11 @@ MountainCarContinuousShaped-v1:
 # shaping's -130.1 and SAC on r_o's -145.3, with a lower AUC (docs/results.md, "Lunar Lander at 50k steps"). The
 # zoo's SAC LunarLanderContinuous-v3 otherwise, with [64, 64] nets: the sum landed there as often as at SAC's
 # [256, 256] (3 of 5 seeds each), at about half the cost. The paper's methods of the benchmark keep the four terms.
-# target_gamma 0.999: Q_o's own horizon. r_o pays +-100 at the end and fuel on the way. At gamma 0.99 hovering to the
-# time limit is worth about what a landing 300 steps away is (-17 against -11) and more than a crash (-47); at 0.999
-# the order is the undiscounted one: landing (+30), crash (-107), hover (-170). Over the same 10 seeds it ended at
-# -111.7 (AUC -141.2) against -123.3 (AUC -152.8) at 0.99 (docs/results.md, "Lunar Lander at 50k steps: Q_o's long
-# horizon"), above every baseline's final IQM and AUC at ten seeds each (SAC on r_o -150.8, AUC -148.0; summed shaping
-# -130.1, -144.0; the section after it). The auxiliary keeps gamma 0.99: its shaping pays along the way.
+# Measured with the evaluated guide, retired since (it played uncounted evaluation episodes): the confirmation
+# runs measure this entry as it is now. Q_o's own horizon (target_gamma 0.999, -111.7 over the same seeds) went
+# with the option: it broke Eq. 8's one discount for one env (docs/experiments.md names the commit).
 LunarLanderContinuousSparse-v3:
   env_wrapper: [{sb3_mrf.wrappers.SummedShapingTerm: {keep_terms: False}}]
-  target_gamma: 0.999
   n_timesteps: !!float 5e5
   policy: 'MlpPolicy'
   callback: sb3_mrf.LambdaLoggerCallback

@@ -140,7 +140,7 @@ def register() -> None:
 def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
     """
     Optuna sampler for MRF: SAC's knobs plus those of MRF's default, the recommended set (``transfer="guided"``).
-    The paper form's ``reg_coef``, ``reg_norm``, ``kl_coef`` and ``fusion`` are not searched: under the default they
+    The paper form's ``reg_coef``, ``kl_coef`` and ``fusion`` are not searched: under the default they
     feed the lambda diagnostics and the shaping report, not ``pi_o``.
 
     Search space, by the names Optuna stores (``convert_mrf_params`` maps them to MRF's arguments):
@@ -149,9 +149,8 @@ def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: 
       ``train_freq`` (with ``gradient_steps = train_freq``), ``tau``, ``net_arch``;
     - ``n_critics``: Q-networks per component, 2 to 4 (2 is SAC's clipped double Q);
     - ``ent_coef_init``: the initial temperature, learned from there (``ent_coef="auto_<init>"``);
-    - ``guide_coef``: the largest weight of the guided pull, 1 to 100 (how strongly ``pi_o`` follows an auxiliary
-      policy rated better than itself);
-    - ``guide_margin``: the relative preference of ``Q_o`` below which a state is not guided, 0.001 to 0.1;
+    - ``guide_coef``: ``TransferConfig.guide_coef``, the largest weight of the guided pull, 1 to 100 (how strongly
+      ``pi_o`` follows an auxiliary policy rated better than itself);
     - ``original_reward_auxiliary``: also train a component on ``r_o`` alone;
     - ``critic_diversity_coef``: weight of EDAC's term that keeps a component's critics apart, only
       sampled for Box actions with ``n_critics > 2`` (else MRF's default, 0): it compares the critics'
@@ -175,7 +174,6 @@ def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: 
         "n_critics": trial.suggest_int("n_critics", 2, 4),
         "ent_coef_init": trial.suggest_float("ent_coef_init", 0.01, 1.0, log=True),
         "guide_coef": trial.suggest_float("guide_coef", 1.0, 100.0, log=True),
-        "guide_margin": trial.suggest_float("guide_margin", 1e-3, 0.1, log=True),
         "original_reward_auxiliary": trial.suggest_categorical("original_reward_auxiliary", [True, False]),
     }
     # EDAC's diversity term only means something with more than SAC's two critics, and needs Box actions
@@ -201,12 +199,15 @@ def convert_mrf_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     params = dict(sampled_params)
     n_critics = params.pop("n_critics", None)
     ent_coef_init = params.pop("ent_coef_init", None)
+    guide_coef = params.pop("guide_coef", None)
     # gamma, batch_size, gradient_steps and policy_kwargs["net_arch"], as for SAC
     hyperparams = convert_offpolicy_params(params)
     if n_critics is not None:
         hyperparams["policy_kwargs"]["n_critics"] = n_critics
     if ent_coef_init is not None:
         hyperparams["ent_coef"] = f"auto_{ent_coef_init}"
+    if guide_coef is not None:
+        hyperparams["transfer"] = {"guide_coef": guide_coef}
     return hyperparams
 
 
