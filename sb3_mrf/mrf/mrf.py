@@ -115,9 +115,11 @@ def read_shaping_names(env: VecEnv) -> tuple[str, ...]:
         per_env = [tuple(names) for names in env.get_attr(SHAPING_NAMES_ATTR)]
     except AttributeError as error:
         raise ShapingInfoError(
-            f"The environment declares no '{SHAPING_NAMES_ATTR}'. MRF needs shaping rewards: wrap the env with "
-            "sb3_mrf.ShapingRewardWrapper(env, {name: fn, ...}), or with ShapingRewardWrapper(env, {}) to ask "
-            "for plain SAC (n = 0)."
+            f"The environment declares no '{SHAPING_NAMES_ATTR}' attribute. MRF reads the names of the shaping "
+            "rewards from that attribute of the env, not from info: an env whose step writes "
+            "info['shaping_rewards'] names them itself, e.g. self.shaping_names = ('a', 'b') in its __init__. "
+            "Otherwise wrap the env with sb3_mrf.ShapingRewardWrapper(env, {name: fn, ...}), or with "
+            "ShapingRewardWrapper(env, {}) to ask for plain SAC (n = 0)."
         ) from error
     if any(names != per_env[0] for names in per_env):
         raise ShapingInfoError(
