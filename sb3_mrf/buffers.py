@@ -11,11 +11,7 @@ from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_mrf.wrappers import SHAPING_INFO_KEY
-
-
-class ShapingInfoError(ValueError):
-    """An environment's step info lacks valid shaping rewards."""
+from sb3_mrf.wrappers import SHAPING_INFO_KEY, ShapingInfoError, real_array
 
 
 class MultiRewardReplayBufferSamples(NamedTuple):
@@ -34,21 +30,21 @@ class MultiRewardReplayBufferSamples(NamedTuple):
     episode_returns: th.Tensor | None = None
 
 
-def shaping_rewards_from_infos(infos: list[dict[str, Any]], n_shaping: int) -> np.ndarray:
+def shaping_rewards_from_infos(infos: list[dict[str, Any]], n_shaping: int, n_earlier_steps: int = 0) -> np.ndarray:
     """
     Read ``info["shaping_rewards"]`` of every sub-env into an ``[n_envs, n]`` float32 array.
 
-    :raises ShapingInfoError: on a missing key, a wrong length, or a non-finite value, naming the fix
+    :param n_earlier_steps: How many earlier steps of these envs had their shaping rewards (0: none, or not known),
+        for the error of a step that lacks them
+    :raises ShapingInfoError: on a missing key, an entry that is not a real number, a wrong length, or a non-finite
+        value, naming the fix
     """
     rows = []
     for env_idx, info in enumerate(infos):
         if SHAPING_INFO_KEY not in info:
-            raise ShapingInfoError(
-                f"The step info of env {env_idx} has no '{SHAPING_INFO_KEY}' key. MRF needs the shaping rewards "
-                "in info: wrap the env with sb3_mrf.ShapingRewardWrapper(env, {name: fn, ...}), or with "
-                "ShapingRewardWrapper(env, {}) to ask for plain SAC (n = 0)."
-            )
-        row = np.asarray(info[SHAPING_INFO_KEY], dtype=np.float32).reshape(-1)
+            raise _missing_shaping_rewards(env_idx, info, n_shaping, n_earlier_steps)
+        source = f"info['{SHAPING_INFO_KEY}'] of env {env_idx}"
+        row = real_array(info[SHAPING_INFO_KEY], source).astype(np.float32).reshape(-1)
         if row.shape[0] != n_shaping:
             raise ShapingInfoError(
                 f"info['{SHAPING_INFO_KEY}'] of env {env_idx} has length {row.shape[0]}, but the model was built "
@@ -61,6 +57,29 @@ def shaping_rewards_from_infos(infos: list[dict[str, Any]], n_shaping: int) -> n
             )
         rows.append(row)
     return np.stack(rows)
+
+
+def _missing_shaping_rewards(
+    env_idx: int, info: dict[str, Any], n_shaping: int, n_earlier_steps: int
+) -> ShapingInfoError:
+    """The error of a step whose info has no shaping rewards: on the first step, how to give them; later, when."""
+    # SB3's VecEnvs put the last observation of an episode into the info of the step that ended it.
+    episode_end = " This step ended an episode." if "terminal_observation" in info else ""
+    every_step = (
+        f"The env must write info['{SHAPING_INFO_KEY}'] on every step, the step that ends an episode (terminated "
+        "or truncated) and the first one after a reset included."
+    )
+    if n_earlier_steps > 0:
+        return ShapingInfoError(
+            f"The step info of env {env_idx} has no '{SHAPING_INFO_KEY}' key, though the {n_earlier_steps} earlier "
+            f"steps in the replay buffer had it.{episode_end} {every_step}"
+        )
+    return ShapingInfoError(
+        f"The step info of env {env_idx} has no '{SHAPING_INFO_KEY}' key.{episode_end} MRF needs the shaping rewards "
+        f"in info, {n_shaping} floats (one per name in the env's shaping_names): write them in the env's step, or "
+        "wrap the env with sb3_mrf.ShapingRewardWrapper(env, {name: fn, ...}), or with ShapingRewardWrapper(env, {}) "
+        f"to ask for plain SAC (n = 0). {every_step}"
+    )
 
 
 # The attribute of a VecNormalize that holds the component statistics, so that VecNormalize.save keeps them.
@@ -259,7 +278,8 @@ class MultiRewardReplayBuffer(ReplayBuffer):
         infos: list[dict[str, Any]],
     ) -> None:
         # Read and check before the parent moves `pos` on.
-        shaping_rewards = shaping_rewards_from_infos(infos, self.n_shaping)  # [n_envs, n]
+        n_earlier_steps = self.buffer_size if self.full else self.pos
+        shaping_rewards = shaping_rewards_from_infos(infos, self.n_shaping, n_earlier_steps)  # [n_envs, n]
         self.shaping_rewards[self.pos] = shaping_rewards
         if self.component_returns is not None:
             self.component_returns.update(reward, shaping_rewards, done)

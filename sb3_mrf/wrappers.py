@@ -21,6 +21,12 @@ ORIGINAL_REWARD_INFO_KEY = "original_reward"
 
 # f_i(obs, action, next_obs, info) -> float, with ``obs`` the observation before the step
 ShapingFn = Callable[[Any, Any, Any, dict[str, Any]], SupportsFloat]
+# NumPy's dtype kinds of the real numbers: signed and unsigned integers, floats (not bools, not complex numbers)
+REAL_KINDS = "iuf"
+
+
+class ShapingInfoError(ValueError):
+    """An environment's shaping rewards are missing, unnamed or not finite real numbers."""
 
 
 def get_shaping_names(env: gym.Env) -> tuple[str, ...]:
@@ -50,7 +56,7 @@ def get_shaping_rewards(info: dict[str, Any], names: Sequence[str]) -> np.ndarra
             f"The env declares shaping components {tuple(names)} but its step info has no {SHAPING_INFO_KEY!r} "
             f"key (keys: {sorted(info)}). Every step must write it, see sb3_mrf.wrappers."
         )
-    rewards = np.asarray(info[SHAPING_INFO_KEY], dtype=np.float32)
+    rewards = real_array(info[SHAPING_INFO_KEY], f"info[{SHAPING_INFO_KEY!r}]", names).astype(np.float32)
     if rewards.shape != (len(names),):
         raise ValueError(
             f"info[{SHAPING_INFO_KEY!r}] has shape {rewards.shape} but the env declares {len(names)} shaping "
@@ -59,19 +65,58 @@ def get_shaping_rewards(info: dict[str, Any], names: Sequence[str]) -> np.ndarra
     return rewards
 
 
+def _is_real(entry: Any) -> bool:
+    """Whether ``entry`` is a real number (a Python or NumPy int or float, or an array of them)."""
+    try:
+        return np.asarray(entry).dtype.kind in REAL_KINDS
+    except (TypeError, ValueError):  # a ragged nesting of lists, a tensor on a GPU
+        return False
+
+
+def real_array(value: Any, source: str, names: Sequence[str] = ()) -> np.ndarray:
+    """
+    ``value`` as a float64 array, where it holds real numbers only: a string (even ``"0.1"``), bytes, a bool, a
+    complex number, None or a dict, alone or as an entry, is refused.
+
+    :param value: A shaping value, or a vector of them
+    :param source: Where ``value`` comes from, for the error, e.g. ``"info['shaping_rewards'] of env 0"``
+    :param names: The names of the vector's entries, for the error
+    :raises ShapingInfoError: naming ``source``, the entry at fault and the fix
+    """
+    if not isinstance(value, list | tuple) and _is_real(value):  # an array has one dtype for all its entries
+        return np.asarray(value, dtype=np.float64)
+    entries = np.asarray(value, dtype=object)
+    for index, entry in np.ndenumerate(entries):
+        if not _is_real(entry):
+            where = source
+            if entries.ndim > 0:
+                position = ", ".join(map(str, index))
+                label = f" ({names[index[0]]!r})" if entries.ndim == 1 and index[0] < len(names) else ""
+                where = f"{source}, entry {position}{label}"
+            fix = (
+                "a bool is no reward: give float(flag) where the flag is meant as a 0/1 reward"
+                if isinstance(entry, bool | np.bool_)
+                else "give a float (or an int), e.g. float(x)"
+            )
+            raise ShapingInfoError(f"{where}: {entry!r} (a {type(entry).__name__}) is not a real number: {fix}.")
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except ValueError as error:  # entries of different lengths
+        raise ShapingInfoError(
+            f"{source}: {value!r} is not an array of real numbers: give one float per term."
+        ) from error
+
+
 def _as_finite_float(value: Any, name: str) -> float:
     """Convert one shaping value to a float, or say which component is broken and how to fix it."""
-    try:
-        array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"Shaping component {name!r} gave {value!r}, which is not a number: return a float.") from e
+    array = real_array(value, f"Shaping component {name!r}")
     if array.ndim != 0:
-        raise ValueError(
+        raise ShapingInfoError(
             f"Shaping component {name!r} gave {value!r} of shape {array.shape}, expected a scalar: return one float "
             f"per step, e.g. reduce it with float(np.sum(...)) or split it into several components."
         )
     if not np.isfinite(array):
-        raise ValueError(
+        raise ShapingInfoError(
             f"Shaping component {name!r} gave {value!r}, expected a finite float: look for a division by zero, "
             f"a log of zero or an overflow in it, or clip its output."
         )
@@ -89,6 +134,7 @@ class _AppendShapingWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType]):
     def __init__(self, env: gym.Env, names: Sequence[str]):
         super().__init__(env)
         self._inner_names = get_shaping_names(env)
+        self._inner_declares_names = env.has_wrapper_attr(SHAPING_NAMES_ATTR)
         for name in names:
             if not isinstance(name, str) or name == "":
                 raise ValueError(f"Shaping component names must be non-empty strings, got {name!r}.")
@@ -104,6 +150,19 @@ class _AppendShapingWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType]):
 
     def _write_shaping_rewards(self, info: dict[str, Any], rewards: Sequence[float] | np.ndarray) -> None:
         """Append this wrapper's components to the inner ones in ``info``."""
+        if SHAPING_INFO_KEY in info and not self._inner_declares_names:
+            # Without their names the inner env's terms cannot be kept: raise rather than overwrite them.
+            in_info = (
+                f" Its info[{SHAPING_NAMES_ATTR!r}] is not read: the names belong on the env, as an attribute."
+                if SHAPING_NAMES_ATTR in info
+                else ""
+            )
+            raise ShapingInfoError(
+                f"The inner env {self.env} writes info[{SHAPING_INFO_KEY!r}] but declares no {SHAPING_NAMES_ATTR!r} "
+                f"attribute, so {type(self).__name__} cannot keep those shaping rewards.{in_info} Name them as an "
+                f"attribute of the inner env, one per entry, e.g. self.{SHAPING_NAMES_ATTR} = ('a', 'b') in its "
+                "__init__: the wrapper then appends its own terms after them."
+            )
         inner = get_shaping_rewards(info, self._inner_names)
         info[SHAPING_INFO_KEY] = np.concatenate([inner, np.asarray(rewards, dtype=np.float32)])
 
@@ -253,7 +312,9 @@ def _check_original_index(original_index: int, reward_dim: int) -> None:
 def _nothing_to_sum(env: gym.Env) -> ValueError:
     """The error of a wrapper that sums shaping rewards, on an env that emits none."""
     return ValueError(
-        f"{env} emits no shaping rewards to sum: wrap it in ShapingRewardWrapper or InfoRewardTermsWrapper first."
+        f"{env} emits no shaping rewards to sum: wrap it in ShapingRewardWrapper or InfoRewardTermsWrapper first "
+        f"(an env that writes info[{SHAPING_INFO_KEY!r}] itself declares their names as its {SHAPING_NAMES_ATTR!r} "
+        "attribute)."
     )
 
 

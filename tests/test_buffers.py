@@ -198,14 +198,22 @@ def add_one(buffer: MultiRewardReplayBuffer, info: dict[str, Any]) -> None:
 @pytest.mark.parametrize(
     ("info", "match"),
     [
-        ({}, r"no 'shaping_rewards' key.*ShapingRewardWrapper"),
         ({SHAPING_INFO_KEY: np.zeros(N_SHAPING - 1, dtype=np.float32)}, r"length 2.*3 shaping rewards.*shaping_names"),
         ({SHAPING_INFO_KEY: np.zeros(N_SHAPING + 1, dtype=np.float32)}, r"length 4.*3 shaping rewards.*shaping_names"),
         ({SHAPING_INFO_KEY: np.array([0.0, np.nan, 1.0], dtype=np.float32)}, r"non-finite.*Fix the shaping function"),
         ({SHAPING_INFO_KEY: np.array([np.inf, 0.0, 1.0], dtype=np.float32)}, r"non-finite.*Fix the shaping function"),
         ({SHAPING_INFO_KEY: np.array([0.0, 0.0, -np.inf], dtype=np.float32)}, r"non-finite.*Fix the shaping function"),
+        ({SHAPING_INFO_KEY: ["0.1", "0.2", "0.3"]}, r"^info\['shaping_rewards'\] of env 0, entry 0: '0.1' \(a str\)"),
+        ({SHAPING_INFO_KEY: [0.0, "high", 1.0]}, r"^info\['shaping_rewards'\] of env 0, entry 1: 'high' \(a str\)"),
+        ({SHAPING_INFO_KEY: [0.0, None, 1.0]}, r"of env 0, entry 1: None \(a NoneType\) is not a real number"),
+        ({SHAPING_INFO_KEY: {"a": 0.0}}, r"^info\['shaping_rewards'\] of env 0: \{'a': 0.0\} \(a dict\) is not a real"),
+        (
+            {SHAPING_INFO_KEY: np.zeros(N_SHAPING, dtype=bool)},
+            r"entry 0: False \(a bool\) is not a real.*float\(flag\)",
+        ),
+        ({SHAPING_INFO_KEY: np.zeros(N_SHAPING, dtype=complex)}, r"of env 0, entry 0: 0j \(a complex\) is not a real"),
     ],
-    ids=["missing", "too-short", "too-long", "nan", "inf", "minus-inf"],
+    ids=["too-short", "too-long", "nan", "inf", "minus-inf", "numbers-as-text", "text", "none", "dict", "bool", "cplx"],
 )
 def test_bad_shaping_info_raises_an_error_naming_the_fix(info: dict[str, Any], match: str):
     buffer = make_buffer(buffer_size=8)
@@ -215,6 +223,25 @@ def test_bad_shaping_info_raises_an_error_naming_the_fix(info: dict[str, Any], m
     # Nothing of the bad step was stored.
     assert buffer.pos == 1
     assert np.all(buffer.shaping_rewards[1] == 0)
+
+
+def test_a_first_step_without_shaping_rewards_names_the_wrapper_fix():
+    buffer = make_buffer(buffer_size=8)
+    with pytest.raises(ShapingInfoError, match=r"env 0 has no 'shaping_rewards' key.*ShapingRewardWrapper\(env, \{"):
+        add_one(buffer, {})
+
+
+def test_a_later_step_without_shaping_rewards_names_the_env_and_asks_for_them_on_every_step():
+    buffer = make_buffer(buffer_size=8, n_envs=2)
+    add_steps(buffer, range(3))
+    infos = [{SHAPING_INFO_KEY: transition_shaping(3, 0)}, {"terminal_observation": np.zeros(3, dtype=np.float32)}]
+    with pytest.raises(ShapingInfoError) as error:
+        buffer.add(transition_obs(3, 2), transition_obs(4, 2), transition_action(3, 2), np.zeros(2), np.ones(2), infos)
+    message = str(error.value)
+    assert "env 1 has no 'shaping_rewards' key, though the 3 earlier steps in the replay buffer had it" in message
+    assert "This step ended an episode" in message
+    assert "must write info['shaping_rewards'] on every step" in message
+    assert "ShapingRewardWrapper" not in message  # wrapping is not the fix for an env that writes it on most steps
 
 
 def normalised_pendulum(**kwargs: Any) -> VecNormalize:

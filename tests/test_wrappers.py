@@ -1,3 +1,4 @@
+import re
 from typing import Any
 
 import gymnasium as gym
@@ -9,6 +10,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from sb3_mrf.buffers import ShapingInfoError
 from sb3_mrf.wrappers import (
     ORIGINAL_REWARD_INFO_KEY,
     SHAPING_INFO_KEY,
@@ -145,10 +147,6 @@ def test_non_scalar_shaping_value_raises_naming_the_component():
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"component 'vector' gave .* of shape \(2,\), expected a scalar: .*np\.sum"):
         step_a(env, 1.0)
-    env = ShapingRewardWrapper(LineEnv(), {"text": lambda o, a, o2, i: "high"})
-    env.reset(seed=0)
-    with pytest.raises(ValueError, match="component 'text' gave 'high', which is not a number"):
-        step_a(env, 1.0)
 
 
 def test_step_before_reset_raises():
@@ -199,6 +197,122 @@ def test_inner_env_declaring_names_must_emit_the_vector():
     env.reset(seed=0)
     with pytest.raises(KeyError, match=r"declares shaping components \('forgotten',\) but its step info has no"):
         step_a(env, 1.0)
+
+
+class WritesShapingEnv(LineEnv):
+    """LineEnv whose own step writes two shaping rewards, [x', -|a|], with no ``shaping_names`` attribute."""
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        info[SHAPING_INFO_KEY] = np.array([self.x, -abs(float(action[0]))], dtype=np.float32)
+        return obs, reward, terminated, truncated, info
+
+
+class NamesShapingEnv(WritesShapingEnv):
+    """WritesShapingEnv that names its two shaping rewards, as an attribute."""
+
+    def __init__(self):
+        super().__init__()
+        self.shaping_names = ("position", "effort")
+
+
+class NamesInInfoEnv(WritesShapingEnv):
+    """WritesShapingEnv that puts the names into the step info instead of declaring them."""
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        info[SHAPING_NAMES_ATTR] = ("position", "effort")
+        return obs, reward, terminated, truncated, info
+
+
+APPENDING_WRAPPERS = {
+    "callables": lambda env: ShapingRewardWrapper(env, {"speed": lambda o, a, o2, i: float(a[0])}),
+    "info_terms": lambda env: InfoRewardTermsWrapper(env, ["reward_forward"]),
+}
+
+
+@pytest.mark.parametrize("wrap", APPENDING_WRAPPERS.values(), ids=APPENDING_WRAPPERS.keys())
+def test_wrapping_an_env_that_writes_unnamed_shaping_rewards_raises_instead_of_dropping_them(wrap):
+    env = wrap(WritesShapingEnv())
+    env.reset(seed=0)
+    with pytest.raises(
+        ShapingInfoError,
+        match=r"writes info\['shaping_rewards'\] but declares no 'shaping_names' attribute.*"
+        r"self\.shaping_names = \('a', 'b'\)",
+    ):
+        step_a(env, 1.0)
+
+
+@pytest.mark.parametrize("wrap", APPENDING_WRAPPERS.values(), ids=APPENDING_WRAPPERS.keys())
+def test_an_inner_env_that_names_its_shaping_rewards_keeps_them_before_the_wrappers(wrap):
+    env = wrap(NamesShapingEnv())
+    env.reset(seed=0)
+    _, _, _, _, info = step_a(env, 0.5)
+    assert shaping_names(env)[:2] == ("position", "effort") and len(shaping_names(env)) == 3
+    np.testing.assert_allclose(info[SHAPING_INFO_KEY], [0.5, -0.5, 0.5])
+
+
+def test_shaping_names_written_into_info_are_pointed_to_the_env_attribute():
+    env = ShapingRewardWrapper(NamesInInfoEnv(), {})
+    env.reset(seed=0)
+    with pytest.raises(ShapingInfoError, match=r"info\['shaping_names'\] is not read: the names belong on the env"):
+        step_a(env, 1.0)
+    with pytest.raises(ValueError, match=r"an env that writes info\['shaping_rewards'\] itself declares their names"):
+        SummedShapingWrapper(NamesInInfoEnv())
+
+
+NOT_REAL_NUMBERS = ["0.1", "high", b"0.1", {"value": 0.1}, None, 1 + 2j, ["0.1"]]
+
+
+@pytest.mark.parametrize("value", NOT_REAL_NUMBERS, ids=repr)
+def test_a_shaping_function_returning_anything_but_a_real_number_raises_naming_it(value):
+    env = ShapingRewardWrapper(LineEnv(), {"ok": lambda o, a, o2, i: 0.0, "broken": lambda o, a, o2, i: value})
+    env.reset(seed=0)
+    with pytest.raises(ShapingInfoError, match=r"^Shaping component 'broken'.* is not a real number"):
+        step_a(env, 1.0)
+
+
+@pytest.mark.parametrize("value", ["0.1", None, {"value": 0.1}], ids=repr)
+def test_an_info_reward_term_that_is_not_a_real_number_raises_naming_it(value):
+    class WritesTextTerm(LineEnv):
+        def step(self, action):
+            obs, reward, terminated, truncated, info = super().step(action)
+            return obs, reward, terminated, truncated, {**info, "reward_forward": value}
+
+    env = InfoRewardTermsWrapper(WritesTextTerm(), ["reward_ctrl", "reward_forward"])
+    env.reset(seed=0)
+    with pytest.raises(ShapingInfoError, match=rf"^Shaping component 'reward_forward': {re.escape(repr(value))} \("):
+        step_a(env, 1.0)
+
+
+def test_an_inner_env_writing_text_into_its_shaping_vector_raises_naming_the_entry():
+    class WritesText(NamesShapingEnv):
+        def step(self, action):
+            obs, reward, terminated, truncated, info = super().step(action)
+            return obs, reward, terminated, truncated, {**info, SHAPING_INFO_KEY: [0.5, "0.1"]}
+
+    env = ShapingRewardWrapper(WritesText(), {})
+    env.reset(seed=0)
+    with pytest.raises(
+        ShapingInfoError, match=r"^info\['shaping_rewards'\], entry 1 \('effort'\): '0.1' \(a str\) is not a real"
+    ):
+        step_a(env, 1.0)
+
+
+@pytest.mark.parametrize("flag", [True, np.bool_(False)], ids=repr)
+def test_a_bool_shaping_value_is_refused_with_the_fix_for_a_flag(flag):
+    env = ShapingRewardWrapper(LineEnv(), {"contact": lambda o, a, o2, i: flag})
+    env.reset(seed=0)
+    with pytest.raises(ShapingInfoError, match=r"'contact'.* is not a real number: .*float\(flag\)"):
+        step_a(env, 1.0)
+
+
+@pytest.mark.parametrize("value", [1, 0.5, np.float32(0.5), np.int64(2), np.array(0.5)], ids=repr)
+def test_a_shaping_value_of_any_real_numeric_type_is_taken_as_a_float(value):
+    env = ShapingRewardWrapper(LineEnv(), {"value": lambda o, a, o2, i: value})
+    env.reset(seed=0)
+    _, _, _, _, info = step_a(env, 1.0)
+    np.testing.assert_array_equal(info[SHAPING_INFO_KEY], np.asarray(value, dtype=np.float32).reshape(1))
 
 
 def test_shaping_names_reach_through_monitor_and_dummy_vec_env():
