@@ -113,9 +113,8 @@ def squashed_sample(mean: th.Tensor, log_std: th.Tensor) -> tuple[th.Tensor, th.
 # --- Eq. 6: every component's critic target -------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("target_gamma", [None, 0.99])
-def test_discrete_critic_targets_are_r_o_plus_each_components_shaping_and_its_own_soft_bootstrap(target_gamma):
-    model = make_model(gym.make("RandomWalk-v0"), original_reward_auxiliary=True, gamma=0.9, target_gamma=target_gamma)
+def test_discrete_critic_targets_are_r_o_plus_each_components_shaping_and_its_own_soft_bootstrap():
+    model = make_model(gym.make("RandomWalk-v0"), original_reward_auxiliary=True, gamma=0.9)
     ent_coef = set_temperatures(model, [0.5, 1.0, 2.0, 0.3, 0.7])
     move_target_critics(model)
     data = hand_built_batch(model)
@@ -132,9 +131,7 @@ def test_discrete_critic_targets_are_r_o_plus_each_components_shaping_and_its_ow
     for c, shaping in enumerate(shaping_of(model, data)):
         probs = next_log_probs[c].exp()
         soft_value = (probs * (next_q[c] - ent_coef[c] * next_log_probs[c])).sum(dim=-1)  # exact over a'
-        is_target = model.component_names[c] == "target"
-        discount = target_gamma if is_target and target_gamma is not None else 0.9  # Q_o's own horizon, if set
-        target = data.rewards[:, 0] + shaping + discount * (1 - data.dones[:, 0]) * soft_value
+        target = data.rewards[:, 0] + shaping + 0.9 * (1 - data.dones[:, 0]) * soft_value
         for k in range(model.policy.n_critics):
             taken = current_q[c, k].gather(-1, data.actions.long()).squeeze(-1)
             expected += 0.5 * (taken - target).pow(2).mean()
@@ -284,7 +281,7 @@ def test_discrete_distillation_bound_by_hand_divides_every_q_i_by_alpha_o(kl_coe
     ent_coef = set_temperatures(model, [0.5, 1.0, 2.0, 0.3])
     features = model.policy.features(hand_built_batch(model).observations)
     log_probs = model.actor(features.actor)  # [C, B, n]
-    bound, _, _, diagnostics = model._target_policy_loss(features, CategoricalOutputs(log_probs), ent_coef)
+    bound, _, diagnostics = model._distillation_terms(features, CategoricalOutputs(log_probs), ent_coef)
 
     with th.no_grad():
         log_pi = model.actor(features.actor).double().numpy()  # [C, B, n]
@@ -318,7 +315,7 @@ def test_box_distillation_bound_with_one_auxiliary_is_sacs_objective_on_q_o_at_a
     ent_coef = set_temperatures(model, [0.4, 1.5])
     features = model.policy.features(hand_built_batch(model).observations)
     _, _, outputs = model._soft_state_values(features, model.critic, ent_coef)
-    bound, _, _, diagnostics = model._target_policy_loss(features, outputs, ent_coef)
+    bound, _, diagnostics = model._distillation_terms(features, outputs, ent_coef)
 
     with th.no_grad():
         mean, log_std = model.actor(features.actor)  # [C, B, A]
@@ -346,7 +343,7 @@ def test_lambda_weights_are_the_lambda_the_distillation_loss_uses(make_env, fusi
         ent_coef = model._ent_coefs()
         _, _, outputs = model._soft_state_values(features, model.critic, ent_coef)
         # The loss moves the advantage scale before it fuses; lambda_weights reads the scale it left
-        _, _, _, diagnostics = model._target_policy_loss(features, outputs, ent_coef)
+        _, _, diagnostics = model._distillation_terms(features, outputs, ent_coef)
         np.testing.assert_allclose(model.lambda_weights(observation.numpy())[0], diagnostics["lambda"], rtol=1e-5)
 
 

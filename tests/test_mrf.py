@@ -161,9 +161,9 @@ def test_learn_logs_the_losses_that_apply(n_shaping: int, fusion: str, original_
 
 
 def test_the_similarity_regulariser_trains_the_lambda_calculator_alone_and_scaled_by_reg_coef():
-    def one_gradient_step(reg_coef: float, reg_norm: str = "squared") -> tuple[th.Tensor, th.Tensor, float]:
+    def one_gradient_step(reg_coef: float) -> tuple[th.Tensor, th.Tensor, float]:
         """From one seed, so the same networks and transitions, one train step on the same batch."""
-        model = make_model(make_pendulum(3), reg_coef=reg_coef, reg_norm=reg_norm)
+        model = make_model(make_pendulum(3), reg_coef=reg_coef)
         model.learn(model.learning_starts)  # collects, does not train
         np.random.seed(0)  # the replay buffer's sampling
         th.manual_seed(0)  # the policies' samples
@@ -183,8 +183,6 @@ def test_the_similarity_regulariser_trains_the_lambda_calculator_alone_and_scale
     th.testing.assert_close(twice - basic, 2 * (once - basic), rtol=1e-4, atol=1e-7)
     # Algorithm 1: L_reg trains phi only; the policies and critics step as in basic MRF
     assert th.equal(once_others, basic_others)
-    absolute, _, _ = one_gradient_step(1.0, "absolute")
-    assert not th.allclose(absolute, once)
 
 
 @pytest.mark.parametrize("ent_coef", ["auto", "auto_0.1", 0.05])
@@ -311,13 +309,11 @@ def test_lambda_weights_are_empty_without_auxiliary_components():
 
 @pytest.mark.parametrize(("n_shaping", "ent_coef"), [(0, "auto"), (3, "auto"), (3, 0.1)])
 def test_save_load_round_trip_keeps_predict_parameters_and_names(tmp_path, n_shaping: int, ent_coef: str | float):
-    model = make_model(
-        make_pendulum(n_shaping), ent_coef=ent_coef, fusion="advantage", reg_norm="absolute", target_gamma=0.995
-    )
+    model = make_model(make_pendulum(n_shaping), ent_coef=ent_coef, fusion="advantage", transfer=dict(guide_coef=3.0))
     model.learn(150)
     model.save(tmp_path / "mrf")
     loaded = MRF.load(tmp_path / "mrf", env=make_pendulum(n_shaping))
-    assert (loaded.fusion, loaded.reg_norm, loaded.target_discount) == ("advantage", "absolute", 0.995)
+    assert (loaded.fusion, loaded.transfer) == ("advantage", model.transfer)
 
     assert loaded.shaping_names == model.shaping_names == tuple(shaping_fns(n_shaping))
     assert loaded.component_names == model.component_names
@@ -546,12 +542,6 @@ def test_n_auxiliary_in_policy_kwargs_raises():
 def test_unknown_fusion_raises():
     with pytest.raises(ValueError, match=re.escape("fusion must be one of ('q', 'advantage'), got 'bogus'")):
         MRF("MlpPolicy", make_pendulum(1), fusion="bogus")
-
-
-def test_unknown_reg_norm_raises():
-    expected = "reg_norm must be one of ('squared', 'absolute') ('squared' is the paper's Eq. 5), got 'l1'"
-    with pytest.raises(ValueError, match=re.escape(expected)):
-        MRF("MlpPolicy", make_pendulum(2), reg_norm="l1")
 
 
 @pytest.mark.parametrize("reg_coef", [-0.5, float("nan"), float("inf")])

@@ -41,10 +41,10 @@ def parameter_vector(model: MRF) -> th.Tensor:
     return th.cat([parameter.detach().flatten().cpu() for parameter in model.policy.parameters()])
 
 
-@pytest.mark.parametrize(("fusion", "reg_norm"), [("q", "squared"), ("advantage", "squared"), ("q", "absolute")])
+@pytest.mark.parametrize("fusion", ["q", "advantage"])
 @pytest.mark.parametrize("env_id", ["RandomWalk-v0", "HungryThirsty-v0"])
-def test_learn_on_the_papers_discrete_envs(env_id: str, fusion: str, reg_norm: str):
-    model = make_model(gym.make(env_id), fusion=fusion, reg_coef=1.0, reg_norm=reg_norm)
+def test_learn_on_the_papers_discrete_envs(env_id: str, fusion: str):
+    model = make_model(gym.make(env_id), fusion=fusion, reg_coef=1.0)
     before = parameter_vector(model)
     model.learn(200)
     logged = model.logger.name_to_value

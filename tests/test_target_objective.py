@@ -1,6 +1,7 @@
-"""``target_objective="sac"``: pi_o learns SAC's loss on Q_o, and lambda, Eq. 5 and the fusion are diagnostics only."""
+"""``TransferConfig(objective="sac")``: pi_o learns SAC's loss on Q_o; lambda, Eq. 5 and the fusion are diagnostics."""
 
 import copy
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 import torch as th
 
-from sb3_mrf import MRF, ShapingRewardWrapper
+from sb3_mrf import MRF, ShapingRewardWrapper, TransferConfig
 from sb3_mrf.mrf.transfer import critic_guidance, guided_distillation_loss
 
 # A fixed temperature: no Eq. 9 step, so that one update's gradients depend on the policies and critics alone.
@@ -64,10 +65,10 @@ class Snapshot:
 @pytest.mark.parametrize("env_id", ["RandomWalk-v0", "Pendulum-v1"])
 @pytest.mark.parametrize("diagnostic_step", [True, False])
 def test_under_sac_the_lambda_calculator_does_not_move_pi_o(env_id, diagnostic_step):
-    def pi_o_gradient_shift_when_lambda_moves(target_objective: str) -> float:
-        model = MRF("MlpPolicy", make_env(env_id), target_objective=target_objective, seed=0, **TINY).learn(60)
+    def pi_o_gradient_shift_when_lambda_moves(objective: str) -> float:
+        model = MRF("MlpPolicy", make_env(env_id), transfer=dict(objective=objective), seed=0, **TINY).learn(60)
         # learn(60) has made 40 updates: update 40 is a diagnostic step at interval 8, and not at 7.
-        model.diagnostic_interval = 8 if diagnostic_step else 7
+        model.transfer = dataclasses.replace(model.transfer, diagnostic_interval=8 if diagnostic_step else 7)
         snapshot = Snapshot(model)
         gradients = pi_o_gradients_of_one_update(model)
         snapshot.restore()
@@ -84,11 +85,11 @@ def test_under_sac_the_lambda_calculator_does_not_move_pi_o(env_id, diagnostic_s
 
 @pytest.mark.parametrize("env_id", ["RandomWalk-v0", "Pendulum-v1"])
 def test_under_sac_pi_o_takes_sacs_loss_on_q_o(env_id):
-    model = MRF("MlpPolicy", make_env(env_id), target_objective="sac", seed=0, **TINY).learn(60)
+    model = MRF("MlpPolicy", make_env(env_id), seed=0, **TINY).learn(60)
     features = model.policy.features(model.replay_buffer.sample(32).observations)
     soft_values, _, _ = model._soft_state_values(features, model.critic, model._ent_coefs())  # [C, B]
     sac_loss = model._auxiliary_policy_loss(soft_values)
-    model.target_objective = "bound"
+    model.transfer = dataclasses.replace(model.transfer, objective="bound")
     auxiliaries_only = model._auxiliary_policy_loss(soft_values)
     # E_s E_{a ~ pi_o}[alpha_o log pi_o(a|s) - min_k Q_o(s, a)] on top of Eq. 7
     assert (sac_loss - auxiliaries_only).item() == pytest.approx(-soft_values[-1].mean().item(), rel=1e-6)
@@ -97,7 +98,7 @@ def test_under_sac_pi_o_takes_sacs_loss_on_q_o(env_id):
 @pytest.mark.parametrize("env_id", ["RandomWalk-v0", "Pendulum-v1"])
 @pytest.mark.parametrize("guide_preferred", [True, False])
 def test_under_sac_and_guided_the_loss_is_sacs_plus_exactly_the_guides_pull(env_id, guide_preferred):
-    model = MRF("MlpPolicy", make_env(env_id), transfer="guided", target_objective="sac", seed=0, **TINY).learn(60)
+    model = MRF("MlpPolicy", make_env(env_id), transfer="guided", seed=0, **TINY).learn(60)
     if not guide_preferred:
         # Every auxiliary policy a copy of pi_o: Q_o rates their actions as pi_o's, so no state is guided.
         with th.no_grad():
@@ -107,8 +108,9 @@ def test_under_sac_and_guided_the_loss_is_sacs_plus_exactly_the_guides_pull(env_
     ent_coef = model._ent_coefs()
     _, _, outputs = model._soft_state_values(features, model.critic, ent_coef)
     off_diagnostic_step = 1
-    bound, regulariser, pull, diagnostics = model._sac_objective_terms(features, outputs, ent_coef, off_diagnostic_step)
-    assert bound is None and regulariser is None
+    assert not model._distils_at(off_diagnostic_step)  # so that the pull is all that SAC's loss gets
+    diagnostics: dict[str, th.Tensor] = {}
+    pull = model._guidance(features, outputs, diagnostics)
     assert "lambda" not in diagnostics and "guided_fraction" in diagnostics
 
     with th.no_grad():
@@ -120,9 +122,7 @@ def test_under_sac_and_guided_the_loss_is_sacs_plus_exactly_the_guides_pull(env_
         else:
             log_probs = outputs.log_probs
             kl = (log_probs[-1].exp() * (log_probs[-1] - log_probs[:-1])).sum(dim=-1)  # [m, B]
-        guidance = critic_guidance(
-            model.rate_component_actions(features, outputs), model.guide_coef, model.guide_margin
-        )
+        guidance = critic_guidance(model.rate_component_actions(features, outputs), model.transfer.guide_coef)
     assert pull.item() == pytest.approx(guided_distillation_loss(kl, guidance).item(), rel=1e-5, abs=1e-7)
     if guide_preferred:
         assert pull.item() > 0.0
@@ -133,9 +133,8 @@ def test_under_sac_and_guided_the_loss_is_sacs_plus_exactly_the_guides_pull(env_
 def test_the_lambda_calculator_learns_on_diagnostic_steps_only():
     # learning_starts=40 with 40 steps: learn sets up the logger and buffer, and makes no update.
     kwargs = {**TINY, "learning_starts": 40}
-    model = MRF(
-        "MlpPolicy", "RandomWalk-v0", transfer="paper", target_objective="sac", diagnostic_interval=5, seed=0, **kwargs
-    )
+    transfer = TransferConfig.paper(objective="sac", diagnostic_interval=5)
+    model = MRF("MlpPolicy", "RandomWalk-v0", transfer=transfer, seed=0, **kwargs)
     model.learn(40)
     assert model._n_updates == 0
     changed_at = []
@@ -146,12 +145,12 @@ def test_the_lambda_calculator_learns_on_diagnostic_steps_only():
             changed_at.append(step)
     assert changed_at == [0, 5, 10]
     assert {"lambda", "similarity"} <= set(model.fusion_stats)
-    assert "guided_fraction" not in model.fusion_stats  # transfer="paper": no guide
+    assert "guided_fraction" not in model.fusion_stats  # the paper's form: no guide
 
 
 def test_under_sac_and_guided_lambda_stays_in_the_diagnostics_between_diagnostic_steps():
     kwargs = {**TINY, "learning_starts": 40}
-    model = MRF("MlpPolicy", "RandomWalk-v0", transfer="guided", target_objective="sac", seed=0, **kwargs)
+    model = MRF("MlpPolicy", "RandomWalk-v0", transfer="guided", seed=0, **kwargs)
     model.learn(40)
     model.train(gradient_steps=1, batch_size=32)  # update 0: a diagnostic step
     lambda_at_diagnostic_step = model.fusion_stats["lambda"].copy()
@@ -161,38 +160,20 @@ def test_under_sac_and_guided_lambda_stays_in_the_diagnostics_between_diagnostic
     assert len(model.lambda_weights(np.eye(7, dtype=np.float32)[1:3])) == 2
 
 
-@pytest.mark.parametrize(
-    "kwargs, message",
-    [
-        (
-            dict(target_objective="kl"),
-            "target_objective must be one of ('bound', 'sac') ('bound' is the paper's Eq. 8, 'sac' is SAC's own "
-            "loss on Q_o), got 'kl'",
-        ),
-        (dict(diagnostic_interval=0), "diagnostic_interval must be a whole number of gradient steps >= 1, got 0"),
-        (dict(diagnostic_interval=2.5), "diagnostic_interval must be a whole number of gradient steps >= 1, got 2.5"),
-    ],
-)
-def test_bad_target_objective_settings_are_refused(kwargs, message):
-    with pytest.raises(ValueError) as error:
-        MRF("MlpPolicy", "RandomWalk-v0", **kwargs)
-    assert str(error.value) == message
-
-
-def test_target_objective_and_diagnostic_interval_survive_save_and_load(tmp_path):
-    options = dict(transfer="paper", target_objective="sac", diagnostic_interval=17)  # the paper's form has "bound"
-    model = MRF("MlpPolicy", "RandomWalk-v0", **options, seed=0, **TINY)
+def test_the_objective_and_diagnostic_interval_survive_save_and_load(tmp_path):
+    transfer = TransferConfig.paper(objective="sac", diagnostic_interval=17)  # the paper's form has "bound"
+    model = MRF("MlpPolicy", "RandomWalk-v0", transfer=transfer, seed=0, **TINY)
     model.save(tmp_path / "model")
     loaded = MRF.load(tmp_path / "model", env=gym.make("RandomWalk-v0"))
-    assert (loaded.transfer, loaded.target_objective, loaded.diagnostic_interval) == ("paper", "sac", 17)
+    assert (loaded.transfer.objective, loaded.transfer.diagnostic_interval) == ("sac", 17)
 
 
 @pytest.mark.parametrize("env_id", ["RandomWalk-v0", "Pendulum-v1"])
 @pytest.mark.parametrize("transfer", ["paper", "guided"])
 def test_learning_under_the_sac_objective(env_id, transfer):
-    model = MRF(
-        "MlpPolicy", make_env(env_id), transfer=transfer, target_objective="sac", diagnostic_interval=50, seed=0, **TINY
-    )
+    config = TransferConfig.from_argument(transfer)
+    config = dataclasses.replace(config, objective="sac", diagnostic_interval=50)
+    model = MRF("MlpPolicy", make_env(env_id), transfer=config, seed=0, **TINY)
     model.learn(300)
     assert model._n_updates == 280
     report = model.shaping_report()

@@ -3,6 +3,7 @@ advantage fusion round-trips, SubprocVecEnv with VecNormalize, and gradient_step
 target_update_interval, optimize_memory_usage and learning-rate schedules each have their effect. Last, the
 errors that no other test triggers."""
 
+import dataclasses
 import inspect
 import re
 from typing import Any
@@ -16,7 +17,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import SubprocVecEnv, VecNormalize
 
-from sb3_mrf import MRF, MultiRewardReplayBuffer, ShapingRewardWrapper
+from sb3_mrf import MRF, MultiRewardReplayBuffer, ShapingRewardWrapper, TransferConfig
 from sb3_mrf.mrf import mrf as mrf_module
 from sb3_mrf.mrf.policies import ComponentCritics, MRFPolicy
 from sb3_mrf.wrappers import SHAPING_INFO_KEY, VectorRewardAdapter, get_shaping_rewards
@@ -73,20 +74,22 @@ NON_DEFAULTS: dict[str, Any] = dict(
     target_update_interval=2,
     target_entropy=-0.5,
     reg_coef=0.3,
-    reg_norm="absolute",
     kl_coef=2.0,
     fusion="advantage",
-    transfer="paper",
-    diagnostic_interval=3,
-    guide_coef=3.0,
-    guide_margin=0.05,
-    guide_eval_episodes=1,
-    guide_eval_memory=0.3,
-    behaviour="scheduled",
-    behaviour_kwargs=dict(segment_length=7, auxiliary_segment_length=9),
-    target_bootstrap="best",
-    episode_return_bound=True,
-    target_gamma=0.97,
+    # Every field away from both presets: Eq. 8 with the guided pull, scheduled segments and the return bound.
+    transfer=TransferConfig(
+        objective="bound",
+        guide_coef=3.0,
+        behaviour="scheduled",
+        episode_return_bound=True,
+        segment_length=7,
+        auxiliary_segment_length=9,
+        initial_share=0.4,
+        final_share=0.2,
+        anneal_fraction=0.3,
+        greedy_fraction=0.7,
+        diagnostic_interval=3,
+    ),
     original_reward_auxiliary=True,
     critic_diversity_coef=0.1,
     stats_window_size=7,
@@ -95,11 +98,7 @@ NON_DEFAULTS: dict[str, Any] = dict(
     seed=3,
 )
 # Not attributes of a saved model: what to learn from, evaluate on and where (SB3 does not save the device either).
-NOT_SAVED = {"policy", "env", "guide_eval_env", "device", "_init_setup_model"}
-# Set by transfer="paper" to what its form needs (kl_coef other than 1 needs Eq. 8, the evaluated guide needs
-# transfer="guided"), and saved and loaded in their own tests: test_target_objective_and_diagnostic_interval_survive_
-# save_and_load, test_the_evaluated_guide_is_logged_and_survives_save_and_load.
-SAVED_ELSEWHERE = {"target_objective", "guide_eval_freq"}
+NOT_SAVED = {"policy", "env", "device", "_init_setup_model"}
 # The attribute that holds a parameter, where SB3 names it otherwise.
 ATTRIBUTE = {"stats_window_size": "_stats_window_size"}
 
@@ -112,23 +111,24 @@ def comparable(value: Any) -> Any:
 def test_every_constructor_parameter_survives_save_and_load(tmp_path):
     parameters = set(inspect.signature(MRF.__init__).parameters) - {"self"}
     # A new parameter fails here until it is given a non-default value above, and so is checked below
-    assert parameters - NOT_SAVED - SAVED_ELSEWHERE == set(NON_DEFAULTS) | {"tensorboard_log"}
+    assert parameters - NOT_SAVED == set(NON_DEFAULTS) | {"tensorboard_log"}
 
     model = MRF("MlpPolicy", make_pendulum(), tensorboard_log=str(tmp_path / "tb"), **NON_DEFAULTS)
     model.learn(60)  # the options work together
     model.save(tmp_path / "mrf")
     loaded = MRF.load(tmp_path / "mrf", env=make_pendulum())
-    # Each value against the default of its own form (transfer="paper" sets the defaults of four others), and
-    # transfer against MRF's own default
+    # Each value against its default (kl_coef other than 1 needs Eq. 8: the paper's form)
     default = MRF("MlpPolicy", make_pendulum(), transfer="paper")
-    assert MRF("MlpPolicy", make_pendulum()).transfer != NON_DEFAULTS["transfer"]
+    paper, guided = TransferConfig.paper(), TransferConfig.guided()
+    for field in dataclasses.fields(TransferConfig):
+        value = getattr(NON_DEFAULTS["transfer"], field.name)
+        assert value != getattr(paper, field.name) or value != getattr(guided, field.name), field.name
 
-    for name in sorted(parameters - NOT_SAVED - SAVED_ELSEWHERE):
+    for name in sorted(parameters - NOT_SAVED):
         attribute = ATTRIBUTE.get(name, name)
         expected = comparable(getattr(model, attribute))
         assert comparable(getattr(loaded, attribute)) == expected, name
-        if name != "transfer":
-            assert comparable(getattr(default, attribute)) != expected, f"{name} did not take its non-default value"
+        assert comparable(getattr(default, attribute)) != expected, f"{name} did not take its non-default value"
     assert loaded.behaviour_schedule.segment_length == 7
     assert loaded.behaviour_schedule.auxiliary_segment_length == 9
     assert loaded.policy.n_critics == 3 and loaded.policy.share_actor_trunk

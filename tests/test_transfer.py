@@ -12,7 +12,6 @@ from gymnasium import spaces
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
 from sb3_mrf import MRF, ShapingRewardWrapper
@@ -21,8 +20,8 @@ from sb3_mrf.mrf.policies import Features
 from sb3_mrf.mrf.report import ShapingReport, ShapingTermReport, verdict
 from sb3_mrf.mrf.transfer import (
     BehaviourSchedule,
-    EvaluatedGuide,
     SegmentAdvantages,
+    TransferConfig,
     critic_guidance,
     guided_distillation_loss,
 )
@@ -57,6 +56,13 @@ class FarGoalChain(gym.Env):
         self.position = max(self.position + (1 if int(action) == 1 else -1), 0)
         reached = self.position == self.length
         return self._obs(), 10.0 * reached, reached, False, {}
+
+
+def schedule_of(
+    n_envs: int, n_auxiliary: int, discount: float = 0.99, seed: int | None = None, **config: Any
+) -> BehaviourSchedule:
+    """A schedule with ``config``'s TransferConfig fields, the default's elsewhere."""
+    return BehaviourSchedule(n_envs, n_auxiliary, TransferConfig(**config), discount=discount, seed=seed)
 
 
 def far_goal_env(length: int = 20) -> gym.Env:
@@ -109,124 +115,7 @@ def test_guided_pull_is_the_weighted_kl_to_each_states_guide():
     assert guided_distillation_loss(kl_to_aux, guidance).item() == pytest.approx((1.0 + 2.0) / 2)
 
 
-# ------------------------------------------------------------------- the evaluated guide
-
-
-def test_the_evaluated_guide_pulls_towards_the_best_auxiliary_past_the_margin_and_fades_once_pi_o_catches_up():
-    guide = EvaluatedGuide(n_auxiliary=2, eval_freq=1_000, margin=0.1, decay=0.5)
-    assert not guide.due(999) and guide.due(1_000)
-    guide.update(np.array([50.0, 93.0, -14.0]), coef=10.0, num_timesteps=1_000)  # lead 107 / 93: past 2 margins
-    assert (guide.guide, guide.weight, guide.next_evaluation) == (1, pytest.approx(10.0), 2_000)
-    guide.update(np.array([95.0, 50.0, 77.9]), coef=10.0, num_timesteps=2_000)  # lead 0.18: up the ramp, 0.8 of it
-    assert (guide.guide, guide.weight) == (0, pytest.approx(8.0))
-    guide.update(np.array([95.0, 50.0, 90.0]), coef=10.0, num_timesteps=3_000)  # lead 0.05, within the margin
-    assert (guide.guide, guide.weight) == (0, pytest.approx(4.0))  # the last guide's pull, halved
-    guide.update(np.array([-3.0, -2.0, -1.0]), coef=10.0, num_timesteps=4_000)  # pi_o is the best
-    assert (guide.guide, guide.weight) == (0, pytest.approx(2.0))
-    np.testing.assert_allclose(guide.pull_shares(), [1 / 4, 1 / 4])  # each was ahead at one of 4 evaluations
-    for step in range(5_000, 60_000, 1_000):
-        guide.update(np.array([-3.0, -2.0, -1.0]), coef=10.0, num_timesteps=step)
-    assert guide.weight < 1e-10  # at r_o's optimum the pull vanishes
-
-
-def test_with_memory_the_evaluated_guide_takes_the_lead_from_each_policys_moving_average():
-    # One run's evaluations on Lunar Lander: the summed policy lands, then ties pi_o at -98 on one evaluation
-    evaluations = [np.array([-26.0, -164.0]), np.array([-98.0, -98.0]), np.array([-26.0, -164.0])]
-    last_alone = EvaluatedGuide(n_auxiliary=1, eval_freq=1_000, margin=0.1, decay=0.5)
-    averaged = EvaluatedGuide(n_auxiliary=1, eval_freq=1_000, margin=0.1, decay=0.5, memory=0.8)
-    weights = {"last": [], "averaged": []}
-    for step, returns in enumerate(evaluations, start=1):
-        for name, guide in (("last", last_alone), ("averaged", averaged)):
-            guide.update(returns, coef=10.0, num_timesteps=1_000 * step)
-            weights[name].append(guide.weight)
-    np.testing.assert_allclose(averaged.average_returns[0], 0.8 * (0.8 * -26 + 0.2 * -98) + 0.2 * -26)
-    np.testing.assert_allclose(averaged.average_returns[1], 0.8 * (0.8 * -164 + 0.2 * -98) + 0.2 * -164)
-    np.testing.assert_array_equal(averaged.returns, evaluations[-1])  # the last evaluation, as logged
-    assert weights["last"] == pytest.approx([10.0, 5.0, 10.0])  # the tie halves the pull
-    assert weights["averaged"] == pytest.approx([10.0, 10.0, 10.0])  # averaged, the summed policy still leads by 73%
-    np.testing.assert_allclose(last_alone.pull_shares(), [2 / 3])
-    np.testing.assert_allclose(averaged.pull_shares(), [1.0])
-
-
-def test_averaged_the_pull_still_fades_once_pi_o_is_as_good():
-    guide = EvaluatedGuide(n_auxiliary=1, eval_freq=1, margin=0.1, decay=0.5, memory=0.8)
-    guide.update(np.array([100.0, 0.0]), coef=10.0, num_timesteps=1)
-    for step in range(2, 60):
-        guide.update(np.array([100.0, 100.0]), coef=10.0, num_timesteps=step)  # pi_o has caught up for good
-    assert guide.weight < 1e-6
-
-
-def test_the_evaluated_guide_overrides_the_critics_guide_only_where_it_outweighs_it():
-    ratings = th.tensor([[0.0, -2.0, -1.0], [-2.0, 0.0, -1.0], [-1.0, -1.0, -1.0]])  # critic guides: 0, 1, none
-    critic = critic_guidance(ratings, coef=10.0, margin=0.01)  # weights 10, 10, 0
-    guide = EvaluatedGuide(n_auxiliary=2, eval_freq=1)
-    assert guide.overlay(critic) is critic  # never evaluated: no pull
-    guide.guide, guide.weight = 1, 4.0
-    overlaid = guide.overlay(critic)
-    assert overlaid.guide.tolist() == [0, 1, 1]
-    assert overlaid.weight.tolist() == pytest.approx([10.0, 10.0, 4.0])
-    kl_to_aux = th.tensor([[1.0, 5.0, 3.0], [7.0, 2.0, 6.0]])
-    assert guided_distillation_loss(kl_to_aux, overlaid).item() == pytest.approx((10 * 1.0 + 10 * 2.0 + 4 * 6.0) / 3)
-
-
-@pytest.mark.parametrize(
-    "kwargs, message",
-    [
-        (dict(eval_freq=0), "eval_freq must be a whole number of steps >= 1"),
-        (dict(eval_freq=100, margin=0.0), "margin must lie in"),
-        (dict(eval_freq=100, decay=1.0), "decay must lie in"),
-        (dict(eval_freq=100, memory=-0.1), "memory must lie in"),
-    ],
-)
-def test_bad_evaluated_guide_settings_are_refused(kwargs, message):
-    with pytest.raises(ValueError, match=message):
-        EvaluatedGuide(n_auxiliary=2, **kwargs)
-
-
-def test_the_evaluated_guide_needs_an_env_it_can_evaluate_on():
-    model = MRF("MlpPolicy", far_goal_env(), transfer="guided", guide_eval_freq=50, seed=0, **TINY)
-    with pytest.raises(ValueError, match=r"registered gymnasium env in this process .*: pass guide_eval_env"):
-        model.learn(100)
-    assert model.num_timesteps == 0  # refused before the first step, not at the first evaluation
-    other = gym.make("RandomWalk-v0")
-    model = MRF("MlpPolicy", far_goal_env(), transfer="guided", guide_eval_freq=50, guide_eval_env=other, **TINY)
-    with pytest.raises(ValueError, match=r"guide_eval_env observes Box.* wrapped as the training env is"):
-        model.learn(100)
-    assert model.num_timesteps == 0
-
-
-def test_by_default_the_evaluated_guide_turns_itself_off_with_a_warning_where_it_has_no_env():
-    model = MRF("MlpPolicy", far_goal_env(), seed=0, **TINY)
-    assert model.guide_eval_freq == 1000 and model.evaluated_guide is not None
-    with pytest.warns(UserWarning, match=r"The evaluated guide .* is off: .* Pass guide_eval_env=<a fresh env"):
-        model.learn(100)
-    assert model.num_timesteps == 100
-    assert model.guide_eval_freq == 0 and model.evaluated_guide is None
-
-
-def test_the_evaluated_guide_is_logged_and_survives_save_and_load(tmp_path):
-    model = MRF(
-        "MlpPolicy", "RandomWalk-v0", transfer="guided", guide_eval_freq=100, guide_eval_memory=0.5, seed=0, **TINY
-    )
-    model.set_logger(configure(str(tmp_path), ["csv"]))
-    model.learn(300)
-    guide = model.evaluated_guide
-    assert guide.returns is not None and len(guide.returns) == len(model.component_names)
-    assert guide.next_evaluation > 200
-    with open(tmp_path / "progress.csv") as log:
-        columns = next(csv.reader(log))
-    assert {"eval/guide_return/target", "eval/guide_return/away", "train/evaluated_guide_weight"} <= set(columns)
-    model.save(tmp_path / "model")
-    loaded = MRF.load(tmp_path / "model", env=gym.make("RandomWalk-v0"))
-    assert loaded.guide_eval_env is None  # not saved: rebuilt from the registered env at the next evaluation
-    assert (loaded.evaluated_guide.guide, loaded.evaluated_guide.weight) == (guide.guide, guide.weight)
-    np.testing.assert_array_equal(loaded.evaluated_guide.returns, guide.returns)
-    np.testing.assert_array_equal(loaded.evaluated_guide.average_returns, guide.average_returns)
-    np.testing.assert_array_equal(loaded.evaluated_guide.pulls, guide.pulls)
-    assert guide.evaluations == 3  # at 100, 200 and 300 steps: train runs at every step
-    rows = model.shaping_report().rows
-    np.testing.assert_allclose([row.evaluated_pulls for row in rows], guide.pull_shares())
-    assert loaded.evaluated_guide.next_evaluation == guide.next_evaluation
+# ------------------------------------------------------------------- evaluation
 
 
 def test_evaluations_under_vec_normalize_read_normalised_observations():
@@ -234,7 +123,7 @@ def test_evaluations_under_vec_normalize_read_normalised_observations():
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    from sb3_mrf.mrf.report import evaluate_components, normalized_like
+    from sb3_mrf.evaluation import evaluate_components, normalized_like
 
     def seeded_pendulum() -> DummyVecEnv:
         env = DummyVecEnv([lambda: zero_shaping(gym.make("Pendulum-v1"))])
@@ -304,14 +193,15 @@ def test_guided_loss_is_the_paper_loss_where_no_guide_is_preferred(env_id):
     features = model.policy.features(data.observations)
     ent_coef = model._ent_coefs()
 
-    def losses(transfer: str) -> tuple[th.Tensor, ...]:
+    def losses(transfer: TransferConfig) -> tuple:
         model.transfer = transfer
         th.manual_seed(0)
         _, _, outputs = model._soft_state_values(features, model.critic, ent_coef)
-        return model._target_policy_loss(features, outputs, ent_coef)
+        bound, regulariser, diagnostics = model._distillation_terms(features, outputs, ent_coef)
+        return bound, regulariser, model._guidance(features, outputs, diagnostics), diagnostics
 
-    guided_bound, guided_reg, guided_pull, diagnostics = losses("guided")
-    paper_bound, paper_reg, paper_pull, _ = losses("paper")
+    guided_bound, guided_reg, guided_pull, diagnostics = losses(TransferConfig.paper(guide_coef=10.0))
+    paper_bound, paper_reg, paper_pull, _ = losses(TransferConfig.paper())
     assert paper_pull is None
     assert guided_pull.item() == 0.0
     assert diagnostics["guided_fraction"].item() == 0.0
@@ -333,7 +223,7 @@ def test_paper_transfer_computes_no_guide():
     progress=st.floats(0.0, 1.0),
 )
 def test_choice_probabilities_keep_pi_os_share_and_give_the_greedy_part_to_the_best_rated_auxiliary(ratings, progress):
-    schedule = BehaviourSchedule(3, 3, initial_share=0.6, final_share=0.2, anneal_fraction=0.5, greedy_fraction=0.5)
+    schedule = schedule_of(3, 3, initial_share=0.6, final_share=0.2, anneal_fraction=0.5, greedy_fraction=0.5)
     probabilities = schedule.choice_probabilities(ratings, progress)  # [E, C]
     np.testing.assert_allclose(probabilities.sum(axis=1), 1.0)
     assert np.all(probabilities[:, -1] >= 0.4 - 1e-12)  # pi_o's floor, 1 - initial_share
@@ -344,25 +234,14 @@ def test_choice_probabilities_keep_pi_os_share_and_give_the_greedy_part_to_the_b
     np.testing.assert_allclose(probabilities, expected)
 
 
-def test_where_q_o_prefers_an_auxiliary_its_share_stays_at_least_the_preferred_share():
-    schedule = BehaviourSchedule(3, 2, initial_share=0.5, final_share=0.1, greedy_fraction=1.0, preferred_share=0.4)
-    # Start states: auxiliary 1 better than pi_o by 50%, by 0.5% (below the 1% margin), and worse.
-    ratings = np.array([[0.0, 0.0, 0.0], [3.0, 2.01, 1.0], [2.0, 2.0, 2.0]])  # [C, E], pi_o last
-    probabilities = schedule.choice_probabilities(ratings, progress_remaining=0.0)  # annealed share: 0.1
-    np.testing.assert_allclose(probabilities[:, 1], [0.4, 0.1, 0.1])
-    np.testing.assert_allclose(probabilities[:, -1], [0.6, 0.9, 0.9])
-    # Early on, the annealed share is the larger and stays.
-    np.testing.assert_allclose(schedule.choice_probabilities(ratings, progress_remaining=1.0)[:, -1], 0.5)
-
-
 def test_auxiliary_share_anneals_linearly_then_stays_at_its_final_value():
-    schedule = BehaviourSchedule(1, 2, initial_share=0.5, final_share=0.1, anneal_fraction=0.5)
+    schedule = schedule_of(1, 2, initial_share=0.5, final_share=0.1, anneal_fraction=0.5)
     shares = [schedule.auxiliary_share(progress) for progress in (1.0, 0.75, 0.5, 0.25, 0.0)]
     assert shares == pytest.approx([0.5, 0.3, 0.1, 0.1, 0.1])
 
 
 def test_choose_draws_each_component_with_its_probability():
-    schedule = BehaviourSchedule(20_000, 2, initial_share=0.5, greedy_fraction=0.5, seed=0)
+    schedule = schedule_of(20_000, 2, initial_share=0.5, greedy_fraction=0.5, seed=0)
     ratings = np.tile([[0.0], [1.0], [1.0]], (1, 20_000))  # auxiliary 1 rated best everywhere, pi_o last
     schedule.choose(np.arange(20_000), ratings, progress_remaining=1.0)
     frequencies = np.bincount(schedule.acting, minlength=3) / 20_000
@@ -370,7 +249,7 @@ def test_choose_draws_each_component_with_its_probability():
 
 
 def test_a_segment_lasts_its_length_or_until_the_episode_ends():
-    schedule = BehaviourSchedule(2, 1, segment_length=3, seed=0)
+    schedule = schedule_of(2, 1, segment_length=3, seed=0)
     assert schedule.segment_starts().tolist() == [0, 1]
     schedule.choose(np.array([0, 1]), np.zeros((2, 2)), 1.0)
     schedule.record_step(np.zeros(2), np.array([False, True]))  # sub-env 1's episode ends
@@ -382,7 +261,7 @@ def test_a_segment_lasts_its_length_or_until_the_episode_ends():
 
 
 def test_an_auxiliary_acts_its_own_segment_length_and_pi_o_the_shorter_one():
-    schedule = BehaviourSchedule(1000, 1, segment_length=2, auxiliary_segment_length=5, seed=1)
+    schedule = schedule_of(1000, 1, segment_length=2, auxiliary_segment_length=5, seed=1)
     schedule.choose(np.arange(1000), np.zeros((2, 1000)), progress_remaining=1.0)
     assert 0 < (schedule.acting == 0).sum() < 1000  # both components drawn
     assert set(schedule.steps_left[schedule.acting == 0].tolist()) == {5}  # the auxiliary
@@ -393,7 +272,7 @@ def test_an_auxiliary_acts_its_own_segment_length_and_pi_o_the_shorter_one():
 
 
 def test_by_default_an_auxiliary_acts_to_its_episodes_end():
-    schedule = BehaviourSchedule(1000, 1, segment_length=2, seed=1)
+    schedule = schedule_of(1000, 1, segment_length=2, seed=1)
     schedule.choose(np.arange(1000), np.zeros((2, 1000)), progress_remaining=1.0)
     auxiliary = schedule.acting == 0
     assert 0 < auxiliary.sum() < 1000
@@ -440,7 +319,7 @@ def test_the_lead_is_the_difference_of_mean_advantages_with_welchs_t():
 
 
 def test_the_schedule_closes_a_segment_with_q_o_at_the_next_start_or_at_the_episodes_end():
-    schedule = BehaviourSchedule(2, 1, segment_length=1, auxiliary_segment_length=1, discount=1.0, seed=0)
+    schedule = schedule_of(2, 1, segment_length=1, auxiliary_segment_length=1, discount=1.0, seed=0)
     schedule.choose(np.array([0, 1]), np.array([[0.0, 0.0], [2.0, 3.0]]), 1.0)  # Q_o(s_0, a_o): 2 and 3
     acted = schedule.acting.copy()
     schedule.record_step(np.array([1.0, 1.0]), np.array([False, True]))  # sub-env 1's episode ends
@@ -452,75 +331,13 @@ def test_the_schedule_closes_a_segment_with_q_o_at_the_next_start_or_at_the_epis
     assert schedule.advantages.count.sum() == 2
 
 
-@pytest.mark.parametrize(
-    "kwargs, message",
-    [
-        (dict(segment_length=0), "segment_length must be at least 1"),
-        (dict(auxiliary_segment_length=0), "auxiliary_segment_length must be at least 1"),
-        (dict(initial_share=1.0), "initial_share must lie in"),
-        (dict(initial_share=0.2, final_share=0.3), "must not exceed initial_share"),
-        (dict(anneal_fraction=0.0), "anneal_fraction must lie in"),
-        (dict(greedy_fraction=1.5), "greedy_fraction must lie in"),
-        (dict(discount=1.5), "discount must lie in"),
-    ],
-)
-def test_bad_schedule_settings_are_refused(kwargs, message):
-    with pytest.raises(ValueError, match=message):
-        MRF("MlpPolicy", "RandomWalk-v0", behaviour="scheduled", behaviour_kwargs=kwargs)
-
-
-@pytest.mark.parametrize(
-    "kwargs, message",
-    [
-        (dict(transfer="cup"), "transfer must be one of"),
-        (dict(behaviour="mixed"), "behaviour must be one of"),
-        (dict(guide_coef=-1.0), "guide_coef must be a finite number"),
-        (dict(guide_margin=float("nan")), "guide_margin must be a finite number"),
-        (dict(guide_eval_freq=-1), "guide_eval_freq must be a whole number of steps >= 0"),
-        (
-            dict(transfer="paper", guide_eval_freq=100),
-            "guide_eval_freq pulls pi_o through the guided loss, which transfer='paper'",
-        ),
-        (dict(kl_coef=100.0), r"kl_coef=100.0 weights Eq. 8's KL term, and target_objective='sac' .* transfer='paper'"),
-        (dict(transfer="guided", guide_eval_episodes=0), "guide_eval_episodes must be a whole number >= 1"),
-        (dict(guide_eval_memory=1.0), r"guide_eval_memory must lie in \[0, 1\) \(0: the last evaluation alone\)"),
-    ],
-)
-def test_bad_transfer_settings_are_refused(kwargs, message):
-    with pytest.raises(ValueError, match=message):
-        MRF("MlpPolicy", "RandomWalk-v0", **kwargs)
-
-
-def test_transfer_sets_the_options_left_at_none_and_an_explicit_one_wins():
-    def options(model: MRF) -> tuple:
-        return model.behaviour, model.target_objective, model.episode_return_bound, model.guide_eval_freq
-
-    recommended = MRF("MlpPolicy", "RandomWalk-v0")
-    assert recommended.transfer == "guided"
-    assert options(recommended) == ("scheduled", "sac", True, 1000)
-    assert recommended.behaviour_schedule is not None and recommended.evaluated_guide is not None
-    paper = MRF("MlpPolicy", "RandomWalk-v0", transfer="paper")
-    assert options(paper) == ("target", "bound", False, 0)
-    assert paper.behaviour_schedule is None and paper.evaluated_guide is None
-    ablation = MRF("MlpPolicy", "RandomWalk-v0", behaviour="target", guide_eval_freq=0)
-    assert options(ablation) == ("target", "sac", True, 0)
-    assert MRF("MlpPolicy", "RandomWalk-v0", transfer="paper", kl_coef=100.0).kl_coef == 100.0
-
-
-def test_with_no_auxiliary_the_default_has_no_episode_return_bound_and_a_named_one_stays():
-    # n = 0 is SAC under the default too: the replay buffer then samples no episode returns to raise Q_o's targets
-    def sampled_returns(model: MRF) -> th.Tensor | None:
-        model.learn(200)  # CartPole's random episodes end at a terminal state within these steps
-        return model.replay_buffer.sample(32).episode_returns
-
+def test_with_no_auxiliary_nothing_is_transferred_and_mrf_is_sac():
+    # n = 0: no schedule, and the replay buffer samples no episode returns to raise Q_o's targets
     plain = MRF("MlpPolicy", ShapingRewardWrapper(gym.make("CartPole-v1"), {}), seed=0, **TINY)
-    assert plain.n_auxiliary == 0 and plain.episode_return_bound is False
-    assert sampled_returns(plain) is None
-    named = MRF(
-        "MlpPolicy", ShapingRewardWrapper(gym.make("CartPole-v1"), {}), episode_return_bound=True, seed=0, **TINY
-    )
-    assert named.episode_return_bound is True
-    assert th.isfinite(sampled_returns(named)).any()
+    assert plain.n_auxiliary == 0 and plain.transfer.episode_return_bound and plain.transfer.scheduled
+    plain.learn(200)  # CartPole's random episodes end at a terminal state within these steps
+    assert plain.replay_buffer.sample(32).episode_returns is None
+    assert plain.behaviour_schedule is None
 
 
 def test_scheduled_behaviour_acts_with_auxiliaries_and_predict_with_pi_o_only(tmp_path):
@@ -528,9 +345,8 @@ def test_scheduled_behaviour_acts_with_auxiliaries_and_predict_with_pi_o_only(tm
     model = MRF(
         "MlpPolicy",
         env,
-        behaviour="scheduled",
         # pi_o's floor is a share of the segments: with segments of one length, also of the acting time
-        behaviour_kwargs=dict(segment_length=2, auxiliary_segment_length=2, final_share=0.5),
+        transfer=dict(segment_length=2, auxiliary_segment_length=2, final_share=0.5),
         seed=0,
         **TINY,
     )
@@ -560,14 +376,14 @@ def test_schedule_state_survives_save_and_load(tmp_path):
             getattr(loaded.behaviour_schedule.advantages, attribute),
             getattr(model.behaviour_schedule.advantages, attribute),
         )
-    assert (loaded.transfer, loaded.behaviour, loaded.guide_eval_freq) == ("guided", "scheduled", 1000)
+    assert loaded.transfer == TransferConfig.guided()
 
 
 def test_scheduled_behaviour_with_several_envs():
     from stable_baselines3.common.env_util import make_vec_env
 
     env = make_vec_env("RandomWalk-v0", n_envs=3, seed=0)
-    model = MRF("MlpPolicy", env, behaviour="scheduled", transfer="guided", seed=0, **TINY).learn(300)
+    model = MRF("MlpPolicy", env, transfer="guided", seed=0, **TINY).learn(300)
     assert model.behaviour_schedule.n_envs == 3
     # Every sub-env's steps from the first rollout step at or past learning_starts on.
     sampled_after_warmup = [t for t in range(0, 300, 3) if t >= TINY["learning_starts"]]
@@ -577,94 +393,14 @@ def test_scheduled_behaviour_with_several_envs():
 # ------------------------------------------------------------------- learning
 
 
-@pytest.mark.parametrize("transfer, behaviour, reaches", [("paper", "target", False), ("guided", "scheduled", True)])
-def test_pi_o_finds_a_goal_that_only_an_auxiliary_policy_reaches(transfer, behaviour, reaches):
+@pytest.mark.parametrize(
+    "transfer, reaches", [(TransferConfig.paper(), False), (TransferConfig.guided(segment_length=30), True)]
+)
+def test_pi_o_finds_a_goal_that_only_an_auxiliary_policy_reaches(transfer, reaches):
     """Only the ``progress`` term's policy finds the goal; with guidance and a schedule, ``pi_o`` inherits it."""
-    model = MRF(
-        "MlpPolicy",
-        far_goal_env(),
-        transfer=transfer,
-        behaviour=behaviour,
-        behaviour_kwargs=dict(segment_length=30),
-        **FAR_GOAL_LEARNING,
-    )
+    model = MRF("MlpPolicy", far_goal_env(), transfer=transfer, **FAR_GOAL_LEARNING)
     model.learn(3_000)
     assert reaches_goal(model) is reaches
-
-
-class EvaluatedReturns(BaseCallback):
-    """``pi_o``'s return at each of the evaluated guide's evaluations."""
-
-    def __init__(self):
-        super().__init__()
-        self.target_returns: dict[int, float] = {}
-
-    def _on_step(self) -> bool:
-        return True
-
-    def _on_rollout_start(self) -> None:
-        guide = self.model.evaluated_guide
-        if guide.returns is not None:
-            self.target_returns[guide.next_evaluation - guide.eval_freq] = float(guide.returns[-1])
-
-
-def test_the_evaluated_guide_passes_on_a_goal_that_q_o_has_never_seen():
-    """
-    Only ``pi_o`` acts, and its own sampled actions do not reach the goal, so ``Q_o`` never sees it and the critic's
-    guide prefers nothing; the ``progress`` policy learns off-policy to walk there, and an evaluation shows it.
-    """
-    only_pi_o_acts = dict(behaviour="target", target_objective="bound", episode_return_bound=False)
-    options = dict(transfer="guided", **only_pi_o_acts, **FAR_GOAL_LEARNING)
-    critic_guide_alone = MRF("MlpPolicy", far_goal_env(), guide_eval_freq=0, **options).learn(2_000)
-    assert not reaches_goal(critic_guide_alone)
-    evaluations = EvaluatedReturns()
-    model = MRF(
-        "MlpPolicy",
-        far_goal_env(),
-        guide_eval_freq=250,
-        guide_eval_env=far_goal_env(),
-        guide_eval_episodes=1,
-        **options,
-    )
-    model.learn(1_000, callback=evaluations)
-    assert evaluations.target_returns[250] == 0.0  # pi_o did not reach the goal before the first pull
-    assert 10.0 in list(evaluations.target_returns.values())[1:]  # and did once pulled
-
-
-# ------------------------------------------------------------------- the target critic's bootstrap
-
-
-def test_best_bootstrap_is_the_max_of_pi_os_soft_value_and_q_o_at_the_auxiliary_modes():
-    model = MRF("MlpPolicy", ShapingRewardWrapper(gym.make("Pendulum-v1"), {"a": _zero, "b": _zero}))
-
-    class HandBuiltCritic:
-        def target_min_q_at(self, features: th.Tensor, actions: th.Tensor) -> th.Tensor:
-            return actions[..., 0]  # Q_o(s, a) = a, [N, B]
-
-    modes = th.tensor([[0.5, -0.5], [0.2, -0.8], [0.0, 0.0]])  # [C, B]: auxiliary 0 best at state 0, 1 at state 1
-    mean = th.atanh(modes).unsqueeze(-1)  # [C, B, 1]
-    outputs = GaussianOutputs(mean, th.zeros_like(mean), mean[-1], mean[-1])
-    model.critic_target = HandBuiltCritic()
-    features = Features(th.zeros(2, 3), th.zeros(2, 3))
-    bootstrap = model._best_policy_bootstrap(features, outputs, target_soft_value=th.tensor([0.1, -0.1]))
-    th.testing.assert_close(bootstrap, th.tensor([0.5, -0.1]))
-
-
-def test_an_unknown_target_bootstrap_is_refused():
-    with pytest.raises(ValueError, match="target_bootstrap must be one of"):
-        MRF("MlpPolicy", "RandomWalk-v0", target_bootstrap="max")
-
-
-def test_a_target_gamma_outside_0_to_1_is_refused():
-    with pytest.raises(ValueError, match=r"target_gamma must lie in \[0, 1\] \(None: gamma\), got 1.5"):
-        MRF("MlpPolicy", "RandomWalk-v0", target_gamma=1.5)
-
-
-@pytest.mark.parametrize("target_bootstrap", ["own", "best"])
-def test_learning_with_each_target_bootstrap_on_box_actions(target_bootstrap):
-    env = ShapingRewardWrapper(gym.make("Pendulum-v1"), {"a": _zero, "b": _zero})
-    model = MRF("MlpPolicy", env, transfer="guided", target_bootstrap=target_bootstrap, seed=0, **TINY).learn(80)
-    assert np.isfinite(model.fusion_stats["guided_fraction"])
 
 
 def test_the_episode_return_bound_raises_the_target_only_where_the_known_return_is_higher():
@@ -675,12 +411,9 @@ def test_the_episode_return_bound_raises_the_target_only_where_the_known_return_
     assert raised_fraction.item() == pytest.approx(0.5)
 
 
-@pytest.mark.parametrize("discounts", [{"gamma": 0.9}, {"gamma": 0.5, "target_gamma": 0.9}])
-def test_learning_with_the_episode_return_bound_keeps_random_walks_goal_returns_and_logs_the_raised_share(
-    tmp_path, discounts
-):
-    # The returns are discounted by Q_o's gamma (target_gamma where set), as the segment returns are.
-    model = MRF("MlpPolicy", "RandomWalk-v0", episode_return_bound=True, seed=0, **discounts, **TINY)
+def test_learning_with_the_episode_return_bound_keeps_random_walks_goal_returns_and_logs_the_raised_share(tmp_path):
+    # The returns are discounted by gamma, as the segment returns are.
+    model = MRF("MlpPolicy", "RandomWalk-v0", gamma=0.9, seed=0, **TINY)
     assert model.behaviour_schedule.advantages.discount == 0.9
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(400, log_interval=1)
@@ -716,14 +449,10 @@ def test_verdict_thresholds():
     assert verdict(preferred=0.0, guide_share=0.0, similarity=float("nan")) == "unused"
     assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, acting_lead_t=2.5) == "helpful"
     assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, acting_lead_t=1.5) == "unused"
-    assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, evaluated_pulls=0.1) == "helpful"
-    assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, evaluated_pulls=0.04) == "unused"
 
 
 def test_the_printed_report_shows_the_lead_with_its_t_and_nan_where_nothing_was_scheduled():
-    common = dict(
-        return_on_r_o=99.8, preferred=0.0, guide_share=0.0, evaluated_pulls=0.0, mean_lambda=0.5, similarity=0.1
-    )
+    common = dict(return_on_r_o=99.8, preferred=0.0, guide_share=0.0, mean_lambda=0.5, similarity=0.1)
     rows = (
         ShapingTermReport(
             "scheduled", acting_share=0.1, acting_lead=21.08, acting_lead_t=1.89, verdict="helpful", **common
@@ -774,7 +503,6 @@ def test_random_walks_shaping_report_calls_away_adverse_and_approach_helpful(cap
         "MlpPolicy",
         "RandomWalk-v0",
         transfer="guided",
-        behaviour="scheduled",
         seed=0,
         **{**TINY, "learning_starts": 50},
     )

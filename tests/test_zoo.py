@@ -177,13 +177,8 @@ def test_sampler_searches_mrf_knobs_and_builds_an_mrf(registered_zoo):
         trial = study.ask()
         kwargs = zoo.sample_mrf_params(trial, n_actions=1, n_envs=1, additional_args={})
         study.tell(trial, 0.0)
-        assert {
-            "guide_coef",
-            "guide_margin",
-            "original_reward_auxiliary",
-            "learning_rate",
-            "gamma",
-        } <= set(kwargs)
+        assert {"transfer", "original_reward_auxiliary", "learning_rate", "gamma"} <= set(kwargs)
+        assert set(kwargs["transfer"]) == {"guide_coef"}
         assert kwargs["ent_coef"].startswith("auto_")
         assert kwargs["policy_kwargs"]["n_critics"] in (2, 3, 4)
         assert kwargs["gradient_steps"] == kwargs["train_freq"]

@@ -186,9 +186,10 @@ def transfer_from_saved_options(attributes: dict) -> TransferConfig:
         "behaviour": attributes.pop("behaviour", None),
         "episode_return_bound": attributes.pop("episode_return_bound", None),
         "diagnostic_interval": attributes.pop("diagnostic_interval", None),
-        # Under the old "paper" preset nothing was guided, whatever guide_coef said.
-        "guide_coef": attributes.pop("guide_coef", None) if preset == "guided" else 0.0,
+        "guide_coef": attributes.pop("guide_coef", None),
     }
+    if preset == "paper":  # under the old "paper" preset nothing was guided, whatever guide_coef said
+        fields["guide_coef"] = 0.0
     schedule = dict(attributes.pop("behaviour_kwargs", None) or {})
     preferred_share = schedule.pop("preferred_share", 0.0)
     for name in ("preference_margin", "discount"):  # set by MRF from guide_margin and gamma, not by the user
