@@ -1,8 +1,8 @@
 """Gradient-step throughput of MRF against SB3's SAC, on the same replay data, in one process.
 
 For SAC and for MRF with n = 0, 1, 3, 7 shaping rewards in the paper's form (``transfer="paper"``), and with
-``--transfer`` for the guided options (``"MRF n=3 guided, sac objective"`` is MRF's default's gradient step; its
-schedule and evaluations cost no gradient step), it prints the time per gradient step and its ratio to SAC's,
+``--transfer`` for the guided options (``"MRF n=3 default"`` is MRF's default's gradient step; its schedule costs
+no gradient step), it prints the time per gradient step and its ratio to SAC's,
 the FLOPs per step (torch's FlopCounterMode) and the achieved FLOP rate as a fraction of this machine's matmul
 throughput, which is measured in the same run with one large sgemm.
 
@@ -124,11 +124,8 @@ def build_models(args: argparse.Namespace) -> dict[str, BaseAlgorithm]:
         return dict(batch_size=args.batch_size, policy_kwargs=policy_kwargs, device=args.device, seed=0)
 
     def mrf(n_shaping: int, policy_kwargs: dict | None = None, **options) -> MRF:
-        """The paper's form unless ``options`` say otherwise; the guide's evaluations cost no gradient step."""
+        """The paper's form unless ``options`` say otherwise."""
         options = {"transfer": "paper", **options}
-        if options["transfer"] == "guided":
-            options.setdefault("target_objective", "bound")
-            options["guide_eval_freq"] = 0
         return MRF("MlpPolicy", RandomTransitionsEnv(n_shaping), **options, **common(**(policy_kwargs or {})))
 
     models: dict[str, BaseAlgorithm] = {"SAC": SAC("MlpPolicy", RandomTransitionsEnv(0), **common())}
@@ -137,9 +134,8 @@ def build_models(args: argparse.Namespace) -> dict[str, BaseAlgorithm]:
     if args.advantage:
         models["MRF n=3 advantage"] = mrf(3, fusion="advantage")
     if args.transfer:
-        models["MRF n=3 guided"] = mrf(3, transfer="guided")
-        models["MRF n=3 guided, sac objective"] = mrf(3, transfer="guided", target_objective="sac")
-        models["MRF n=3 guided+best"] = mrf(3, transfer="guided", target_bootstrap="best")
+        models["MRF n=3 guided, Eq. 8"] = mrf(3, transfer=dict(objective="bound"))
+        models["MRF n=3 default"] = mrf(3, transfer="guided")
     if args.shared_trunk:
         models["MRF n=3 shared Q"] = mrf(3, dict(share_critic_trunk=True))
         models["MRF n=3 shared Q+pi"] = mrf(3, dict(share_critic_trunk=True, share_actor_trunk=True))

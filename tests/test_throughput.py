@@ -24,8 +24,7 @@ def test_throughput_benchmark_prints_every_model_with_its_ratio_to_sac():
         if line.startswith(("SAC", "MRF"))
     }
     assert set(rows) == {
-        "SAC", "MRF n=0", "MRF n=2", "MRF n=3", "MRF n=3 advantage", "MRF n=3 guided",
-        "MRF n=3 guided, sac objective", "MRF n=3 guided+best",
+        "SAC", "MRF n=0", "MRF n=2", "MRF n=3", "MRF n=3 advantage", "MRF n=3 guided, Eq. 8", "MRF n=3 default",
         "MRF n=3 shared Q",
         "MRF n=3 shared Q+pi",
     }  # fmt: skip
@@ -39,8 +38,8 @@ def test_throughput_benchmark_prints_every_model_with_its_ratio_to_sac():
     # FLOPs per step do not depend on the machine: one critic and actor set per component, n + 1 components
     flops = {name: row["MFLOP/step"] for name, row in rows.items()}
     assert flops["MRF n=0"] < flops["MRF n=2"] < flops["MRF n=3"] < flops["MRF n=3 advantage"]
-    assert flops["MRF n=3"] < flops["MRF n=3 guided"] < flops["MRF n=3 guided+best"]  # the ratings they add
+    assert flops["MRF n=3"] < flops["MRF n=3 guided, Eq. 8"]  # the guide's ratings
     # Under SAC's objective the bound, Eq. 5 and the fusion are off this step: with the guide it costs less than
     # the bound alone
-    assert flops["MRF n=3 guided, sac objective"] < flops["MRF n=3"]
+    assert flops["MRF n=3 default"] < flops["MRF n=3"]
     assert flops["MRF n=3 shared Q+pi"] < flops["MRF n=3 shared Q"] < flops["MRF n=3"]
