@@ -86,7 +86,8 @@ class LambdaLoggerCallback(BaseCallback):
     def _on_step(self) -> bool:
         infos, dones = self.locals["infos"], self.locals["dones"]
         # The callback sees a step before the replay buffer does: read it with the buffer's checks.
-        self._running_shaping += shaping_rewards_from_infos(infos, len(self.model.shaping_names))
+        # n_calls counts this step too: the earlier ones are what the error of a missing key reports
+        self._running_shaping += shaping_rewards_from_infos(infos, len(self.model.shaping_names), self.n_calls - 1)
         for env_idx in np.flatnonzero(dones):
             episode = infos[env_idx].get("episode")
             if episode is not None:

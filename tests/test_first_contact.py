@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from sb3_mrf import MRF, ShapingInfoError
+from sb3_mrf import MRF, LambdaLoggerCallback, ShapingInfoError
 from sb3_mrf.wrappers import SHAPING_INFO_KEY, SHAPING_NAMES_ATTR
 
 
@@ -65,10 +65,12 @@ def test_names_written_into_info_get_the_fix_to_declare_them_on_the_env():
         MRF("MlpPolicy", NamesInInfoEnv())
 
 
-def test_an_episode_end_without_shaping_rewards_names_the_env_the_step_and_the_fix():
+@pytest.mark.parametrize("callback", [None, LambdaLoggerCallback(report=False)])
+def test_an_episode_end_without_shaping_rewards_names_the_env_the_step_and_the_fix(callback):
+    # LambdaLoggerCallback reads each step before the replay buffer does: its error must be the buffer's
     model = MRF("MlpPolicy", SkipsTheLastStepEnv(), learning_starts=100, seed=0)
     with pytest.raises(ShapingInfoError) as error:
-        model.learn(20)
+        model.learn(20, callback=callback)
     message = str(error.value)
     assert "env 0 has no 'shaping_rewards' key, though the 4 earlier steps in the replay buffer had it" in message
     assert "This step ended an episode" in message
