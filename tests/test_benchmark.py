@@ -5,6 +5,7 @@ import os
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -27,23 +28,11 @@ from sb3_mrf.benchmark.aggregation import (
 )
 from sb3_mrf.benchmark.methods import (
     ENVS,
-    GUIDE_MARGIN_METHOD,
-    LONG_HORIZON_METHOD,
-    MRF_METHODS,
-    MRF_SUMMED_SAC_METHOD,
-    NOVELTY_METHOD,
-    PAPER_FORM,
-    SAC_LONG_HORIZON_METHOD,
+    METHODS,
+    PAPER_METHODS,
+    PAPERS_TRANSFER,
     SUITES,
-    SUMMED_METHODS,
-    SUMMED_ONLY_ACTING_METHOD,
-    SUMMED_ONLY_AVERAGED_METHOD,
-    SUMMED_ONLY_METHOD,
-    SUMMED_ONLY_SMALL_NETS_METHOD,
-    SUMMED_TERM_METHOD,
-    SUMMED_TWICE_METHOD,
     TRANSFER_METHODS,
-    TWO_CRITICS_METHOD,
     RunSpec,
     is_finished,
     make_run_spec,
@@ -62,8 +51,8 @@ from sb3_mrf.benchmark.records import (
 from sb3_mrf.benchmark.runner import git_head, main, relocated, run_all, run_one, write_versions
 from sb3_mrf.callbacks import BenchmarkDiagnosticsCallback, DenseReturnCallback
 from sb3_mrf.mrf.report import REPORT_COLUMNS
-from sb3_mrf.mrf.transfer import TRANSFER_DEFAULTS
-from sb3_mrf.wrappers import SHAPING_INFO_KEY, EmptyShapingWrapper, SummedShapingTerm, SummedShapingWrapper
+from sb3_mrf.mrf.transfer import TransferConfig
+from sb3_mrf.wrappers import SHAPING_INFO_KEY, EmptyShapingWrapper, SummedShapingWrapper
 from sb3_mrf.zoo import config_path
 
 
@@ -131,16 +120,7 @@ def test_methods_map_to_the_shipped_configs():
         "sb3_mrf.wrappers.SummedShapingWrapper",
         "sb3_mrf.wrappers.EmptyShapingWrapper",
     ]
-    # and on Box actions too, beside SB3's: mrf_n0_rs is sac_rs inside MRF
-    mrf_summed_sac = make_run_spec("LunarLanderContinuousSparse-v3", MRF_SUMMED_SAC_METHOD, 0, "small", "out")
-    assert (mrf_summed_sac.algo, os.path.basename(mrf_summed_sac.conf)) == ("mrf", "mrf.yml")
-    assert mrf_summed_sac.hyperparams["env_wrapper"] == discrete_sac.hyperparams["env_wrapper"]
-    assert mrf_summed_sac.hyperparams["original_reward_auxiliary"] is False
-    # with SB3's summed shaping's nets, where MRF's entry has its own; on Discrete envs the entry's, as sac_rs
-    sb3_summed_sac = make_run_spec("LunarLanderContinuousSparse-v3", "sac_rs", 0, "small", "out")
-    sb3_nets = read_zoo_entry(sb3_summed_sac.conf, "LunarLanderContinuousSparse-v3")["policy_kwargs"]
-    assert mrf_summed_sac.hyperparams["policy_kwargs"] == sb3_nets == "dict(net_arch=[256, 256])"
-    assert "policy_kwargs" not in make_run_spec("RandomWalk-v0", MRF_SUMMED_SAC_METHOD, 0, "small", "out").hyperparams
+    assert discrete_sac.hyperparams["original_reward_auxiliary"] is False  # n = 0, not m = 1
     box_sac = make_run_spec("MountainCarContinuousShaped-v1", "sac_pbrs", 0, "small", "out")
     assert (box_sac.algo, os.path.basename(box_sac.conf)) == ("sac", "sac_potential.yml")
     assert make_run_spec("RandomWalk-v0", "mrf", 0, "small", "out").hyperparams["reg_coef"] == 0.0
@@ -149,17 +129,12 @@ def test_methods_map_to_the_shipped_configs():
     paper_bound = make_run_spec("MountainCarContinuous-v0", "mrf_reg_kl1", 0, "small", "out").hyperparams
     assert paper_bound["kl_coef"] == 1.0  # the paper form's tuned value there is 100
     paper_form = make_run_spec("MountainCarContinuous-v0", "mrf_reg", 0, "small", "out").hyperparams
-    assert paper_form["kl_coef"] == 100.0
-    assert {key: paper_form[key] for key in PAPER_FORM} == PAPER_FORM  # whatever MRF's defaults are
-    # The default, with every transfer option spelled out: the command shows what ran
-    default = make_run_spec("RandomWalk-v0", "mrf_transfer_eval", 0, "small", "out").hyperparams
-    for name, value in TRANSFER_DEFAULTS["guided"].items():
-        assert default[name] == value, name
-    # ...over the env entry's segments, which only Hungry-Thirsty's sets
-    assert "behaviour_kwargs" not in default
-    hungry_thirsty = make_run_spec("HungryThirsty-v0", "mrf_transfer_eval", 0, "small", "out")
-    assert "behaviour_kwargs" not in hungry_thirsty.hyperparams
-    segments = read_zoo_entry(hungry_thirsty.conf, "HungryThirsty-v0")["behaviour_kwargs"]
+    assert (paper_form["transfer"], paper_form["kl_coef"]) == ("paper", 100.0)
+    # The default is the entry as it is, its transfer too: the segments of Hungry-Thirsty's, the only one that sets any
+    for env_id in ENVS:
+        default = make_run_spec(env_id, "mrf_default", 0, "small", "out").hyperparams
+        assert set(default) <= {"callback", *ENVS[env_id].small_hyperparams}, env_id
+    segments = read_zoo_entry(config_path("mrf.yml"), "HungryThirsty-v0")["transfer"]
     assert segments == {"segment_length": 20, "auxiliary_segment_length": 20}
     with pytest.raises(ValueError, match="no state potential"):
         make_run_spec("HungryThirsty-v0", "sac_pbrs", 0, "small", "out")
@@ -173,6 +148,96 @@ def test_methods_map_to_the_shipped_configs():
     assert (tqc.algo, os.path.basename(tqc.conf)) == ("tqc", "tqc_original.yml")
     with pytest.raises(ValueError, match="tqc needs Box actions, RandomWalk-v0 has Discrete actions"):
         make_run_spec("RandomWalk-v0", "tqc", 0, "small", "out")
+
+
+def test_every_method_of_every_suite_is_in_the_table():
+    suite_methods = {method for suite in SUITES.values() for methods in suite.values() for method in methods}
+    assert suite_methods <= set(METHODS)
+    assert {method for setup in ENVS.values() for method in setup.methods} == set(METHODS)  # none unused
+
+
+EMPTY, SUMMED = "sb3_mrf.wrappers.EmptyShapingWrapper", "sb3_mrf.wrappers.SummedShapingWrapper"
+# How e3d1702 ran each method that stays: (algo, conf) on Box actions and on Discrete actions (None: not defined)
+KEPT_RECIPES = {
+    "sac": (("sac", "sac_original.yml"), ("mrf", "mrf.yml")),
+    "sac_rs": (("sac", "sac_shaping.yml"), ("mrf", "mrf.yml")),
+    "sac_pbrs": (("sac", "sac_potential.yml"), ("mrf", "mrf.yml")),
+    "sac_novelty": (("sac", "sac_original.yml"), ("mrf", "mrf.yml")),
+    **{method: (("mrf", "mrf.yml"),) * 2 for method in (*PAPER_METHODS, "mrf_reg_kl1", "mrf_5", "mrf_default_2q")},
+    **{method: (("mrf", "mrf.yml"),) * 2 for method in TRANSFER_METHODS},
+    "dqn": (None, ("dqn", "dqn_original.yml")),
+    "sac_gsde": (("sac", "sac_gsde.yml"), None),
+    "tqc": (("tqc", "tqc_original.yml"), None),
+}
+# ...and the env_wrapper each set where it set one (elsewhere: the entry's): the Discrete SAC baselines' MRF with
+# n = 0, sac_novelty's term, and the paper's shaping list of the paper's methods where the entry's adds to it
+NOVELTY = "sb3_mrf.shaping_sets.CountNoveltyShaping"
+POTENTIAL = "sb3_mrf.shaping_sets.PotentialShaping"
+KEPT_WRAPPERS = {
+    ("RandomWalk-v0", "sac"): [EMPTY],
+    ("RandomWalk-v0", "sac_rs"): [SUMMED, EMPTY],
+    ("RandomWalk-v0", "sac_pbrs"): [
+        {POTENTIAL: {"potential": "sb3_mrf.shaping_sets.random_walk_potential", "gamma": 0.99}},
+        EMPTY,
+    ],
+    ("HungryThirsty-v0", "sac"): [EMPTY],
+    ("HungryThirsty-v0", "sac_rs"): [SUMMED, EMPTY],
+    ("HungryThirsty-v0", "sac_novelty"): [EMPTY, {NOVELTY: {"beta": 1.0}}, SUMMED, EMPTY],
+    ("MountainCarContinuousShaped-v1", "sac_novelty"): [
+        EMPTY,
+        {NOVELTY: {"beta": 1.0, "bin_size": [0.1, 0.01]}},
+        SUMMED,
+    ],
+    **{
+        (env_id, method): None
+        for env_id in ("HungryThirsty-v0", "MountainCarContinuousShaped-v1", "LunarLanderContinuousSparse-v3")
+        for method in (*PAPER_METHODS, "mrf_reg_kl1", "mrf_5")
+        if method in ENVS[env_id].methods
+    },
+}
+
+
+@pytest.mark.parametrize("env_id", sorted(ENVS))
+def test_the_kept_methods_run_the_algo_conf_and_wrappers_they_ran_before(env_id):
+    setup = ENVS[env_id]
+    for method in setup.methods:
+        spec = make_run_spec(env_id, method, 0, "full", "out")
+        box, discrete = KEPT_RECIPES[method]
+        assert (spec.algo, os.path.basename(spec.conf)) == (discrete if setup.discrete else box), method
+        assert spec.hyperparams.get("env_wrapper", "the entry's") == KEPT_WRAPPERS.get((env_id, method), "the entry's")
+        callbacks = [next(iter(callback)) for callback in spec.hyperparams.get("callback", [])]
+        diagnostics = ["sb3_mrf.callbacks.BenchmarkDiagnosticsCallback"] if spec.algo == "mrf" else []
+        dense = ["sb3_mrf.callbacks.DenseReturnCallback"] if setup.dense_return else []
+        assert callbacks == diagnostics + dense, method
+
+
+# MRF's constructor parameters that TransferConfig replaced or that were deleted with the evaluated guide
+REMOVED_PARAMETERS = {
+    "target_gamma",
+    "target_bootstrap",
+    "target_objective",
+    "behaviour",
+    "behaviour_kwargs",
+    "episode_return_bound",
+    "diagnostic_interval",
+    "guide_coef",
+    "guide_margin",
+    "guide_eval_freq",
+    "guide_eval_episodes",
+    "guide_eval_memory",
+    "guide_eval_env",
+    "reg_norm",
+}
+
+
+def test_no_method_passes_a_removed_mrf_parameter():
+    for env_id in ENVS:
+        for method in METHODS:
+            try:
+                spec = make_run_spec(env_id, method, 0, "small", "out")
+            except ValueError:
+                continue  # not defined there
+            assert not REMOVED_PARAMETERS & set(spec.hyperparams), (env_id, method)
 
 
 # The zoo's tuned TQC entry that each Box env's tqc_original.yml entry copies: the task under the env's r_o
@@ -389,7 +454,7 @@ def test_the_report_table_judges_recorded_columns_by_the_current_rule():
     record.diagnostics["report_return_on_r_o"] = np.array([93.3, -6.0])  # approach and away on Mountain Car
     record.diagnostics["report_verdict"] = np.array(["unused", "unused"])  # the rule before the return clause
     record.diagnostics["report_target_return"] = np.float64(97.0)
-    report = report_rows({("MountainCarContinuousShaped-v1", "mrf_transfer_eval", 0): record})
+    report = report_rows({("MountainCarContinuousShaped-v1", "mrf_default", 0): record})
     assert [(row["verdict"], row["recorded_verdict"]) for row in report] == [
         ("unused", "unused"),
         ("adverse", "unused"),
@@ -505,37 +570,27 @@ def test_dense_return_callback_scores_r_o_plus_the_shaping(tmp_path):
     assert dense["results"][-1, 0] == pytest.approx(expected, abs=1e-4)
 
 
-@pytest.mark.parametrize("method", sorted(TRANSFER_METHODS))
-def test_each_transfer_method_is_a_valid_mrf_configuration(method):
+# The transfer methods: the paper's form, each mechanism added to it alone, and MRF's default
+PAPER_TRANSFER = TransferConfig.paper()
+EXPECTED_TRANSFERS = {
+    "mrf_paper": PAPER_TRANSFER,
+    "mrf_guided": replace(PAPER_TRANSFER, guide_coef=10.0),
+    "mrf_scheduled": replace(PAPER_TRANSFER, behaviour="scheduled", auxiliary_segment_length=100),
+    "mrf_default": TransferConfig(),
+}
+
+
+@pytest.mark.parametrize("method", TRANSFER_METHODS)
+def test_each_transfer_method_is_the_papers_form_with_one_mechanism_or_mrfs_default(method):
     spec = make_run_spec("RandomWalk-v0", method, 0, "small", "out")
     options = {key: value for key, value in spec.hyperparams.items() if key != "callback"}
     model = MRF("MlpPolicy", "RandomWalk-v0", policy_kwargs=dict(net_arch=[8]), **options)
-    for key, value in TRANSFER_METHODS[method].items():
-        assert getattr(model, key) == value, (method, key)
-
-
-@pytest.mark.parametrize("env_id", ["LunarLanderContinuousSparse-v3", "RandomWalk-v0"])
-def test_sac_long_is_sac_on_r_o_with_the_long_horizon_that_mrf_transfer_eval_long_gives_q_o(env_id):
-    sac, long = (make_run_spec(env_id, method, 0, "small", "out") for method in ("sac", SAC_LONG_HORIZON_METHOD))
-    assert (long.algo, long.conf) == (sac.algo, sac.conf)
-    assert long.hyperparams.pop("gamma") == 0.999 == TRANSFER_METHODS["mrf_transfer_eval_long"]["target_gamma"]
-    # the same run otherwise, up to the folders the callbacks log to
-    assert str(long.hyperparams).replace(SAC_LONG_HORIZON_METHOD, "sac") == str(sac.hyperparams)
-
-
-def test_the_margin_method_is_the_long_horizon_method_with_a_tenfold_guide_margin():
-    long, margin = (
-        make_run_spec("LunarLanderContinuousSparse-v3", method, 0, "small", "out").hyperparams
-        for method in (LONG_HORIZON_METHOD, GUIDE_MARGIN_METHOD)
-    )
-    assert (long.pop("guide_margin", 0.01), margin.pop("guide_margin")) == (0.01, 0.1)
-    assert str(margin).replace(GUIDE_MARGIN_METHOD, LONG_HORIZON_METHOD) == str(long)
+    assert model.transfer == EXPECTED_TRANSFERS[method]
+    assert TransferConfig(**PAPERS_TRANSFER) == PAPER_TRANSFER  # the dicts name every field it changes
 
 
 @pytest.mark.parametrize("env_id", ["MountainCarContinuousShaped-v1", "HungryThirsty-v0"])
 def test_sac_novelty_learns_r_o_plus_the_entrys_novelty_alone(env_id):
-    from rl_zoo3.utils import get_wrapper_class
-
     wrappers = novelty_bonus_wrappers(env_id)
     env = get_wrapper_class({"env_wrapper": wrappers})(gym.make(env_id))  # as the zoo builds it
     assert env.get_wrapper_attr("shaping_names") == ("novelty",)  # the env's own terms are dropped
@@ -543,7 +598,7 @@ def test_sac_novelty_learns_r_o_plus_the_entrys_novelty_alone(env_id):
     for _ in range(5):
         _, reward, _, _, info = env.step(env.action_space.sample())
         assert reward == pytest.approx(info["original_reward"] + info[SHAPING_INFO_KEY][0])
-    spec = make_run_spec(env_id, NOVELTY_METHOD, 0, "small", "out")
+    spec = make_run_spec(env_id, "sac_novelty", 0, "small", "out")
     if spec.algo == "sac":  # SB3's SAC on Box actions, with sac's own config
         assert (os.path.basename(spec.conf), spec.hyperparams["env_wrapper"]) == ("sac_original.yml", wrappers)
     else:  # Discrete: MRF with n = 0, its shaping set emptied after the sum
@@ -552,101 +607,51 @@ def test_sac_novelty_learns_r_o_plus_the_entrys_novelty_alone(env_id):
         novelty_bonus_wrappers("Pendulum-v1")
 
 
-def test_hoppers_two_critic_ablation_is_the_recommended_set_with_the_entrys_net_and_two_critics():
-    spec = make_run_spec("HopperShaped-v5", TWO_CRITICS_METHOD, 0, "small", "out")
+def test_hoppers_two_critic_ablation_is_the_default_with_the_entrys_net_and_two_critics():
+    spec = make_run_spec("HopperShaped-v5", "mrf_default_2q", 0, "small", "out")
     options = {key: value for key, value in spec.hyperparams.items() if key != "callback"}
     entry = read_zoo_entry(spec.conf, "HopperShaped-v5")
     assert entry["policy_kwargs"] == "dict(net_arch=[256, 256], n_critics=5)"
     assert options["policy_kwargs"] == {"net_arch": [256, 256], "n_critics": 2}
     assert entry["critic_diversity_coef"] > 0.0 == options["critic_diversity_coef"]
-    recommended = make_run_spec("HopperShaped-v5", "mrf_transfer_eval", 0, "small", "out").hyperparams
-    assert {key: options[key] for key in recommended if key != "callback"} == {
-        key: value for key, value in recommended.items() if key != "callback"
+    default = make_run_spec("HopperShaped-v5", "mrf_default", 0, "small", "out").hyperparams
+    assert {key: options[key] for key in default if key != "callback"} == {
+        key: value for key, value in default.items() if key != "callback"
     }
     model = MRF("MlpPolicy", "HopperShaped-v5", **options)
     assert model.critic.n_critics == 2 and model.critic_diversity_coef == 0.0
     with pytest.raises(ValueError, match="Hopper's ensemble ablation"):
-        make_run_spec("LunarLanderContinuousSparse-v3", TWO_CRITICS_METHOD, 0, "small", "out")
-
-
-def test_the_summed_term_method_is_the_recommended_set_with_the_sum_of_the_entrys_terms_added():
-    spec = make_run_spec("LunarLanderContinuousSparse-v3", SUMMED_TERM_METHOD, 0, "small", "out")
-    recommended = make_run_spec("LunarLanderContinuousSparse-v3", "mrf_transfer_eval", 0, "small", "out").hyperparams
-    options = {key: value for key, value in spec.hyperparams.items() if key != "callback"}
-    assert options.pop("env_wrapper") == [{"sb3_mrf.wrappers.SummedShapingTerm": {"keep_terms": True}}]
-    assert options.pop("target_gamma") is None  # Q_o at gamma, as measured, whatever the entry's
-    assert options == {key: value for key, value in recommended.items() if key != "callback"}
-    # The env writes r_o and its four terms; the sum of the terms is gymnasium's shaping: r_o + summed is its reward
-    env = SummedShapingTerm(gym.make("LunarLanderContinuousSparse-v3"))
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    for _ in range(30):
-        _, reward, *_, info = env.step(env.action_space.sample())
-        assert reward + info[SHAPING_INFO_KEY][-1] == pytest.approx(info["dense_reward"], abs=1e-4)
-    # Each variant is the summed-only method with one option more
-    only = make_run_spec("LunarLanderContinuousSparse-v3", SUMMED_ONLY_METHOD, 0, "small", "out").hyperparams
-    variants = {
-        SUMMED_ONLY_AVERAGED_METHOD: "guide_eval_memory",
-        SUMMED_ONLY_ACTING_METHOD: "behaviour_kwargs",
-        SUMMED_ONLY_SMALL_NETS_METHOD: "policy_kwargs",
-    }
-    for method, option in variants.items():
-        variant = make_run_spec("LunarLanderContinuousSparse-v3", method, 0, "small", "out").hyperparams
-        assert variant.pop(option) == SUMMED_METHODS[method][option]
-        assert {key: value for key, value in variant.items() if key != "callback"} == {
-            key: value for key, value in only.items() if key != "callback"
-        }
-    # The second copy is the same reward under another name: two learners of summed shaping's reward
-    twice = make_run_spec("LunarLanderContinuousSparse-v3", SUMMED_TWICE_METHOD, 0, "small", "out").hyperparams
-    assert twice["env_wrapper"][0] == only["env_wrapper"][0]
-    twice_env = get_wrapper_class(twice)(gym.make("LunarLanderContinuousSparse-v3"))
-    assert twice_env.get_wrapper_attr("shaping_names") == ("summed", "summed_2")
-    twice_env.reset(seed=0)
-    for _ in range(30):
-        *_, info = twice_env.step(twice_env.action_space.sample())
-        assert info[SHAPING_INFO_KEY][0] == info[SHAPING_INFO_KEY][1]
-    # Entries with their own wrappers keep them, the sum of their terms after them (here in their place)
-    spec = make_run_spec("MountainCarContinuous-v0", SUMMED_ONLY_METHOD, 0, "small", "out")
-    assert spec.hyperparams["env_wrapper"] == [
-        "sb3_mrf.shaping_sets.MountainCarContinuousShaping",
-        {"sb3_mrf.wrappers.SummedShapingTerm": {"keep_terms": False}},
-    ]
+        make_run_spec("LunarLanderContinuousSparse-v3", "mrf_default_2q", 0, "small", "out")
 
 
 def test_lunar_landers_entry_is_the_sum_as_the_only_term_and_the_papers_methods_keep_the_four_terms():
     env_id = "LunarLanderContinuousSparse-v3"
-    default = make_run_spec(env_id, "mrf_transfer_eval", 0, "small", "out")
-    entry = read_zoo_entry(default.conf, env_id)
-    # MRF's default there is the ten-seed summed-only set at [64, 64] with Q_o's long horizon, its three options in
-    # the yml, not overrides
-    small_nets = make_run_spec(env_id, SUMMED_ONLY_SMALL_NETS_METHOD, 0, "small", "out").hyperparams
-    assert entry["env_wrapper"] == small_nets.pop("env_wrapper")
-    assert entry["policy_kwargs"] == f"dict(net_arch={small_nets.pop('policy_kwargs')['net_arch']})"
-    assert small_nets.pop("target_gamma") is None
-    assert entry["target_gamma"] == TRANSFER_METHODS["mrf_transfer_eval_long"]["target_gamma"] == 0.999
-    assert {key: value for key, value in small_nets.items() if key != "callback"} == {
-        key: value for key, value in default.hyperparams.items() if key != "callback"
-    }
+    entry = read_zoo_entry(config_path("mrf.yml"), env_id)
+    # MRF's default there: the ten-seed summed-only set at [64, 64] (5b462ae), in the yml
+    assert entry["policy_kwargs"] == "dict(net_arch=[64, 64])"
     env = get_wrapper_class(entry)(gym.make(env_id))
     assert env.get_wrapper_attr("shaping_names") == ("summed",)
-    for method in MRF_METHODS:
+    # The sum of the env's four terms is gymnasium's shaping: r_o + summed is its dense reward
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(30):
+        _, reward, *_, info = env.step(env.action_space.sample())
+        assert reward + info[SHAPING_INFO_KEY][0] == pytest.approx(info["dense_reward"], abs=1e-4)
+    for method in PAPER_METHODS:
         spec = make_run_spec(env_id, method, 0, "small", "out")
         assert spec.hyperparams["env_wrapper"] is None, method
-    # The paper's form, and SAC inside MRF (n = 0: Q_o is its one critic), keep Q_o at gamma
-    for method in (*MRF_METHODS, "mrf_paper", MRF_SUMMED_SAC_METHOD):
-        assert make_run_spec(env_id, method, 0, "small", "out").hyperparams["target_gamma"] is None, method
     assert gym.make(env_id).get_wrapper_attr("shaping_names") == ("position", "velocity", "angle", "leg_contact")
 
 
 @pytest.mark.parametrize(
     "env_id, paper_methods",
-    [("HungryThirsty-v0", ("mrf", "mrf_reg_adv", "mrf_5")), ("MountainCarContinuousShaped-v1", MRF_METHODS)],
+    [("HungryThirsty-v0", ("mrf", "mrf_reg_adv", "mrf_5")), ("MountainCarContinuousShaped-v1", PAPER_METHODS)],
 )
 def test_the_papers_methods_run_the_papers_list_and_transfer_methods_add_novelty(env_id, paper_methods):
-    spec = make_run_spec(env_id, "mrf_transfer_eval", 0, "small", "out")
+    spec = make_run_spec(env_id, "mrf_default", 0, "small", "out")
     assert "CountNoveltyShaping" in str(read_zoo_entry(spec.conf, env_id)["env_wrapper"])  # the shipped entry explores
     assert "env_wrapper" not in spec.hyperparams
     for method in paper_methods:
         spec = make_run_spec(env_id, method, 0, "small", "out")
         assert spec.hyperparams["env_wrapper"] is None, method
-        assert (spec.hyperparams["transfer"], spec.hyperparams["behaviour"]) == ("paper", "target"), method
+        assert spec.hyperparams["transfer"] == "paper", method

@@ -1,15 +1,17 @@
 """What the benchmark runs: the envs and their budgets, the methods, the suites, and one zoo run per key.
 
-A key is (env, method, seed). Imported by the runner, the aggregation and the plots; it imports none of them.
+A key is (env, method, seed). Imported by the runner, the aggregation and the plots; it imports none of them. Each
+method is one row of ``METHODS``: its one-line description (what ``--help`` prints) and the zoo configuration it
+runs. ``git log`` and ``docs/experiments.md`` keep the methods retired from the table.
 """
 
+import copy
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Literal
 
-from sb3_mrf.mrf.transfer import TRANSFER_DEFAULTS
 from sb3_mrf.zoo import config_path
 
 
@@ -28,13 +30,10 @@ class EnvSetup:
     :param dense_return: also evaluate pi_o on ``r_o + sum_i f_i`` (Lunar Lander: gymnasium's own return)
     :param small_hyperparams: zoo overrides of the ``small`` budget for every method (e.g. an earlier
         ``learning_starts`` where the yml's would take most of the small budget)
-    :param paper_form_hyperparams: zoo overrides of the paper's methods (``MRF_METHODS``, ``PAPER_BOUND_METHOD``,
-        ``component_lists``): the paper's own shaping list, where ``mrf.yml``'s entry adds a term beyond it (the
-        novelty terms of Hungry-Thirsty and the paper's Mountain Car) or sums its terms into one (Lunar Lander; the
-        transfer methods keep the entry's list), and the paper form's tuned ``kl_coef``, which the entries of the
-        default (the recommended set) do not set
-    :param component_lists: methods that run ``mrf.yml``'s own entry with another shaping list, each
-        with the ``env_kwargs`` that select it (Hungry-Thirsty: the paper's MRF_5)
+    :param paper_form_hyperparams: zoo overrides of the paper's methods (``papers_mrf``): the paper's own shaping
+        list, where ``mrf.yml``'s entry adds a term beyond it (the novelty terms of Hungry-Thirsty and the paper's
+        Mountain Car) or sums its terms into one (Lunar Lander; the transfer methods keep the entry's list), and the
+        paper form's tuned ``kl_coef``, which the entries do not set (MRF's default objective has no KL term)
     """
 
     budgets: dict[str, int]
@@ -47,149 +46,212 @@ class EnvSetup:
     dense_return: bool = False
     small_hyperparams: dict[str, Any] = field(default_factory=dict)
     paper_form_hyperparams: dict[str, Any] = field(default_factory=dict)
-    component_lists: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
-MRF_METHODS = ("mrf", "mrf_reg", "mrf_reg_adv")
-# mrf_reg under the paper's own Eq. 8 (kl_coef 1), on the envs whose paper form sets another kl_coef
-PAPER_BOUND_METHOD = "mrf_reg_kl1"
-# Sec. 4.2's shorter list on Hungry-Thirsty: MRF_5 is r1..r3 and the f = 0 auxiliary. Its MRF_7 (r1..r5 and
-# the f = 0 auxiliary) is the yml's entry as it is, which mrf_reg_adv runs.
-HUNGRY_THIRSTY_LISTS = {"mrf_5": {"distance_shaping": False}}
-# Transfer beyond Eq. 8 (docs/mrf.md, "Transfer"): mrf.yml's entry under the paper's bound (kl_coef 1), with
-# critic-guided distillation and scheduled behaviour each on or off. mrf_paper is the paper's method as it is;
-# mrf_transfer has both; mrf_transfer_best adds the target critic's best-policy bootstrap, mrf_transfer_ret the
-# episode-return bound, mrf_transfer_ret_pref that and the schedule's preferred share, and mrf_transfer_hold the
-# bound with auxiliaries that act to the episode's end once chosen (1000 steps: no benchmark episode is longer);
-# mrf_transfer_hold_sac is that with SAC's own loss on Q_o in Eq. 8's place, lambda a diagnostic only, and
-# mrf_transfer_eval that with the evaluated guide: every 1000 steps each policy is evaluated on r_o (2 episodes),
-# and pi_o is pulled towards an auxiliary whose return beats its own; its segments are the env entry's.
-# Each method spells out every transfer option, whatever MRF's defaults are (the recommended set since it became the
-# default; an auxiliary acts to its episode's end by default, and the methods that ran before that set 100 steps).
-# Q_o at gamma (target_gamma None) where an entry sets another (Lunar Lander's): Eq. 8 fuses the critics at one discount
-PAPER_FORM = {"transfer": "paper", **TRANSFER_DEFAULTS["paper"], "target_bootstrap": "own", "target_gamma": None}
-SHORT_SEGMENTS = {"behaviour_kwargs": {"auxiliary_segment_length": 100}}
-HELD_SEGMENTS = {"behaviour_kwargs": {"auxiliary_segment_length": 1000}}
-TRANSFER_METHODS: dict[str, dict[str, Any]] = {
-    "mrf_paper": PAPER_FORM,
-    "mrf_guided": {**PAPER_FORM, "transfer": "guided"},
-    "mrf_scheduled": {**PAPER_FORM, "behaviour": "scheduled", **SHORT_SEGMENTS},
-    "mrf_transfer": {**PAPER_FORM, "transfer": "guided", "behaviour": "scheduled", **SHORT_SEGMENTS},
-    "mrf_transfer_best": {
-        **PAPER_FORM,
-        "transfer": "guided",
-        "behaviour": "scheduled",
-        "target_bootstrap": "best",
-        **SHORT_SEGMENTS,
-    },
-    "mrf_transfer_ret": {
-        **PAPER_FORM,
-        "transfer": "guided",
-        "behaviour": "scheduled",
-        "episode_return_bound": True,
-        **SHORT_SEGMENTS,
-    },
-    "mrf_transfer_ret_pref": {
-        **PAPER_FORM,
-        "transfer": "guided",
-        "behaviour": "scheduled",
-        "episode_return_bound": True,
-        "behaviour_kwargs": {"auxiliary_segment_length": 100, "preferred_share": 0.5},
-    },
-    "mrf_transfer_hold": {
-        **PAPER_FORM,
-        "transfer": "guided",
-        "behaviour": "scheduled",
-        "episode_return_bound": True,
-        **HELD_SEGMENTS,
-    },
-    "mrf_transfer_hold_sac": {
-        **PAPER_FORM,
-        "transfer": "guided",
-        "behaviour": "scheduled",
-        "episode_return_bound": True,
-        "target_objective": "sac",
-        **HELD_SEGMENTS,
-    },
-    # MRF's defaults; its segments are the env entry's behaviour_kwargs (none but Hungry-Thirsty's sets any, and
-    # without them an auxiliary acts to its episode's end)
-    "mrf_transfer_eval": {"transfer": "guided", **TRANSFER_DEFAULTS["guided"], "target_bootstrap": "own"},
-}
-# MRF's default with a longer horizon for Q_o alone (target_gamma), for a r_o that pays at the episode's end: on Lunar
-# Lander (sparse) gamma 0.99 values hovering to the time limit above a crash and about as a landing; 0.999 ranks them
-# as the undiscounted return does. Over 10 seeds at 50k it ended at -111.7 (AUC -141.2) where the same set at gamma
-# ended at -123.3 (AUC -152.8), so the Lunar entry ships it (results/lunar_50k_long). sac_long is SAC on r_o at that
-# discount: whether the horizon alone does it.
-LONG_HORIZON_GAMMA = 0.999
-LONG_HORIZON_METHOD = "mrf_transfer_eval_long"
-TRANSFER_METHODS[LONG_HORIZON_METHOD] = {**TRANSFER_METHODS["mrf_transfer_eval"], "target_gamma": LONG_HORIZON_GAMMA}
-SAC_LONG_HORIZON_METHOD = "sac_long"
-# That with a guide margin of 10% in place of 1%: the critic's guide pulls pi_o only where Q_o prefers the guide's
-# action by a tenth of |Q_o|. The idea: before Q_o has learnt the long horizon, its ratings' noise can pass a 1%
-# margin on many states, and every pull goes one way, towards the guide. On Lunar Lander pi_o copied the summed
-# policy's early hovering, where SAC on r_o, and MRF without the guide, crash within about 100 steps and score 60
-# more (one-seed probes). Over seeds 0-3 it ended below mrf_transfer_eval_long on three, so the 1% margin stays
-# (results/lunar_50k_baselines10).
-GUIDE_MARGIN_METHOD = "mrf_transfer_eval_long_margin"
-TRANSFER_METHODS[GUIDE_MARGIN_METHOD] = {**TRANSFER_METHODS[LONG_HORIZON_METHOD], "guide_margin": 0.1}
-# SAC on r_o plus the novelty term of the env's mrf.yml entry, summed in: the exploration bonus without MRF, on the
-# envs whose entry adds one
-NOVELTY_METHOD = "sac_novelty"
+# The zoo overrides of a method on one env, from the env's id and setup
+Hyperparams = Callable[[str, EnvSetup], dict[str, Any]]
+
+
+def fixed(**hyperparams: Any) -> Hyperparams:
+    """The same zoo overrides on every env."""
+    return lambda env_id, setup: hyperparams
+
+
+NO_OVERRIDES = fixed()
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """One zoo configuration: ``--algo``, ``-conf`` (a file of ``hyperparams/``) and the overrides of its entry."""
+
+    algo: str
+    conf: str
+    hyperparams: Hyperparams = NO_OVERRIDES
+
+
+@dataclass(frozen=True)
+class Method:
+    """
+    One benchmark method: what ``--help`` says of it, how it runs, and where it is defined.
+
+    :param name: what ``--methods`` and the tables call it
+    :param description: one line, printed by ``--help``
+    :param recipe: how it runs
+    :param discrete_recipe: how it runs on Discrete actions, where ``recipe``'s algorithm has none (SB3's SAC)
+    :param actions: the one action space it is defined on (None: both)
+    :param envs: the only envs it is defined on (empty: every env whose conf has an entry)
+    """
+
+    name: str
+    description: str
+    recipe: Recipe
+    discrete_recipe: Recipe | None = None
+    actions: Literal["Box", "Discrete"] | None = None
+    envs: tuple[str, ...] = ()
+
+    def recipe_on(self, env_id: str, setup: EnvSetup) -> Recipe:
+        """How it runs on ``env_id``, or a ValueError that says why it is not defined there."""
+        actions = "Discrete" if setup.discrete else "Box"
+        if self.actions not in (None, actions):
+            raise ValueError(f"{self.name} needs {self.actions} actions, {env_id} has {actions} actions")
+        if self.envs and env_id not in self.envs:
+            raise ValueError(f"{self.name} is defined on {', '.join(self.envs)} only ({self.description})")
+        return self.discrete_recipe if setup.discrete and self.discrete_recipe else self.recipe
+
+
+MRF_CONF = "mrf.yml"
+EMPTY_SHAPING = "sb3_mrf.wrappers.EmptyShapingWrapper"
+SUMMED_SHAPING = "sb3_mrf.wrappers.SummedShapingWrapper"
 NOVELTY_WRAPPER = "sb3_mrf.shaping_sets.CountNoveltyShaping"
-# Hopper's entry trains EDAC's 5 critics per component with EDAC's diversity term (An et al. 2021), at 17-24x SAC's
-# wall time per step. This is the recommended set with SAC's 2 critics and no diversity term, the entry's net
-# otherwise: what the ensemble buys.
-TWO_CRITICS_METHOD = "mrf_transfer_eval_2q"
-TWO_CRITICS_HYPERPARAMS = {"critic_diversity_coef": 0.0, "policy_kwargs": {"net_arch": [256, 256], "n_critics": 2}}
-# The recommended set with the sum of the entry's terms as one more term (sb3_mrf.wrappers.SummedShapingTerm): summed
-# shaping's learner as an auxiliary. Lunar Lander's terms are useful only together, and no single-term policy lands.
-SUMMED_TERM_METHOD = "mrf_transfer_eval_summed"
-# That with the sum as the only term (keep_terms=False): one auxiliary, summed shaping's learner, which then acts for
-# more of the time than one of five.
-SUMMED_ONLY_METHOD = "mrf_transfer_eval_summed_only"
-# That with the evaluated guide's lead taken from each policy's moving average of its evaluations (guide_eval_memory
-# 0.8: about the last 5, 10 episodes): where a policy lands on some episodes only, 2 episodes' returns swing by more
-# than the lead, and one evaluation that finds none halves the pull.
-SUMMED_ONLY_AVERAGED_METHOD = "mrf_transfer_eval_summed_avg"
-# The summed-only method with the auxiliary acting 90% of the segments throughout (no annealing): summed shaping's
-# learner acts about as often as in sac_rs, where it shares the acting with pi_o otherwise.
-SUMMED_ONLY_ACTING_METHOD = "mrf_transfer_eval_summed_acting"
-# The summed-only method with [64, 64] nets: at 50k steps pi_o ended above -100 on 3 of 5 seeds, at [256, 256] on 2 of
-# 5 (results/lunar_50k_s5); over 10 seeds level with sac_rs, 4 of 10 each (results/lunar_50k_s10). The Lunar entry
-# since 5b462ae, which from b279e81 on adds target_gamma 0.999: there mrf_transfer_eval is this with Q_o's long horizon.
-SUMMED_ONLY_SMALL_NETS_METHOD = "mrf_transfer_eval_summed_only_64"
-# That with a second copy of the sum: two auxiliaries learn summed shaping's reward from their own initialisations and
-# act in turn, filling one buffer. Each seed of summed shaping lands or hovers by 50k steps; two learners are two
-# chances, and a landing either finds reaches the other and Q_o through the buffer. Measured worse than one copy
-# (results/lunar_50k_twice: each copy acts a quarter of the time, and neither learned to land).
-SUMMED_TWICE_METHOD = "mrf_transfer_eval_summed_twice"
-# sac_rs as the Discrete envs run it, on any env: MRF with n = 0 on r_o + sum_i f_i, SAC inside MRF's own networks and
-# update. Beside sac_rs (SB3's SAC, whose nets it takes on Box envs) it tells whether MRF's SAC learns what SB3's does
-# over a whole run (on Lunar Lander, within its spread at 4 seeds: results/lunar_50k_s5).
-MRF_SUMMED_SAC_METHOD = "mrf_n0_rs"
-SUMMED_TERM_WRAPPER = "sb3_mrf.wrappers.SummedShapingTerm"
-SUMMED_METHODS = {
-    SUMMED_TERM_METHOD: {"keep_terms": True},
-    SUMMED_ONLY_METHOD: {"keep_terms": False},
-    SUMMED_ONLY_AVERAGED_METHOD: {"keep_terms": False, "guide_eval_memory": 0.8},
-    SUMMED_ONLY_ACTING_METHOD: {"keep_terms": False, "behaviour_kwargs": {"initial_share": 0.9, "final_share": 0.9}},
-    SUMMED_ONLY_SMALL_NETS_METHOD: {"keep_terms": False, "policy_kwargs": {"net_arch": [64, 64]}},
-    SUMMED_TWICE_METHOD: {"keep_terms": False, "policy_kwargs": {"net_arch": [64, 64]}, "second_copy": True},
+
+
+def mrf_entry(hyperparams: Hyperparams = NO_OVERRIDES) -> Recipe:
+    """MRF with ``mrf.yml``'s entry of the env and ``hyperparams``."""
+    return Recipe("mrf", MRF_CONF, hyperparams)
+
+
+def papers_mrf(fusion: str, reg_coef: float | None = None, **hyperparams: Any) -> Recipe:
+    """
+    The paper's MRF (``transfer: paper``) on the paper's shaping list: ``mrf.yml``'s entry with ``fusion``,
+    ``reg_coef`` (None: the entry's, MRF's default 1.0 where it sets none; spelled out, so that the command shows it),
+    the env's ``paper_form_hyperparams``, then ``hyperparams``.
+    """
+
+    def build(env_id: str, setup: EnvSetup) -> dict[str, Any]:
+        if reg_coef is None:
+            coef = float(read_zoo_entry(config_path(MRF_CONF), env_id).get("reg_coef", 1.0))
+        else:
+            coef = reg_coef
+        return {"reg_coef": coef, "fusion": fusion, "transfer": "paper", **setup.paper_form_hyperparams, **hyperparams}
+
+    return mrf_entry(build)
+
+
+# TransferConfig.paper()'s fields: a transfer dict overrides MRF's default (the guided set), so the paper's form with
+# one mechanism added names every field in which it departs from the default
+PAPERS_TRANSFER = {"objective": "bound", "guide_coef": 0.0, "behaviour": "target", "episode_return_bound": False}
+
+
+def paper_form_with(**transfer: Any) -> Recipe:
+    """``mrf.yml``'s entry under Eq. 8 (``kl_coef`` 1) with the paper's transfer, changed by ``transfer``."""
+    return mrf_entry(fixed(transfer={**PAPERS_TRANSFER, **transfer} if transfer else "paper", kl_coef=1.0))
+
+
+def single_reward_mrf(reward_wrappers: Callable[[str, EnvSetup], list[Any]]) -> Recipe:
+    """
+    SAC on Discrete actions, which SB3's SAC has not: MRF with n = 0 (discrete SAC, the paper's MRF_0) from
+    ``mrf.yml``'s entry, its shaping set emptied by ``EmptyShapingWrapper`` after ``reward_wrappers`` changed the
+    reward it learns from.
+    """
+
+    def build(env_id: str, setup: EnvSetup) -> dict[str, Any]:
+        # n = 0 with nothing added: the yml's f = 0 auxiliary would make it MRF with m = 1, not SAC
+        return {"env_wrapper": [*reward_wrappers(env_id, setup), EMPTY_SHAPING], "original_reward_auxiliary": False}
+
+    return Recipe("mrf", MRF_CONF, build)
+
+
+def potential_shaping(env_id: str, setup: EnvSetup) -> list[Any]:
+    """``sac_pbrs``'s reward on a Discrete env: ``r_o + gamma Phi(s') - Phi(s)`` at the entry's gamma."""
+    if setup.potential is None:
+        raise ValueError(f"sac_pbrs is not defined on {env_id}: it has no state potential")
+    gamma = read_zoo_entry(config_path(MRF_CONF), env_id).get("gamma", 0.99)
+    return [{"sb3_mrf.shaping_sets.PotentialShaping": {"potential": setup.potential, "gamma": gamma}}]
+
+
+def novelty_bonus_wrappers(env_id: str) -> list[Any]:
+    """
+    The ``env_wrapper`` list of ``sac_novelty``: the env's shaping dropped, then the novelty term of its ``mrf.yml``
+    entry added and summed into the reward. The zoo's ``Monitor`` sits below, so evaluations still score ``r_o``.
+    """
+    novelty = [wrapper for wrapper in entry_wrappers(env_id) if wrapper_name(wrapper) == NOVELTY_WRAPPER]
+    if not novelty:
+        raise ValueError(f"sac_novelty adds the novelty term of mrf.yml's entry, and {env_id}'s adds none")
+    return [EMPTY_SHAPING, *novelty, SUMMED_SHAPING]
+
+
+METHODS: dict[str, Method] = {
+    method.name: method
+    for method in (
+        Method(
+            "sac",
+            "SAC on r_o alone (Discrete actions: MRF with n = 0, the paper's MRF_0)",
+            Recipe("sac", "sac_original.yml"),
+            single_reward_mrf(lambda env_id, setup: []),
+        ),
+        Method(
+            "sac_rs",
+            "SAC on r_o + sum_i f_i, summed shaping",
+            Recipe("sac", "sac_shaping.yml"),
+            single_reward_mrf(lambda env_id, setup: [SUMMED_SHAPING]),
+        ),
+        Method(
+            "sac_pbrs",
+            "SAC on r_o plus potential-based shaping (Ng et al. 1999)",
+            Recipe("sac", "sac_potential.yml"),
+            single_reward_mrf(potential_shaping),
+        ),
+        Method(
+            "sac_novelty",
+            "SAC on r_o plus the novelty term of mrf.yml's entry: its exploration bonus without MRF",
+            Recipe("sac", "sac_original.yml", lambda env_id, setup: {"env_wrapper": novelty_bonus_wrappers(env_id)}),
+            single_reward_mrf(lambda env_id, setup: novelty_bonus_wrappers(env_id)),
+        ),
+        Method("mrf", "the paper's basic MRF: reg_coef 0, raw-Q fusion", papers_mrf("q", reg_coef=0.0)),
+        Method("mrf_reg", "the paper's MRF with mrf.yml's reg_coef, raw-Q fusion", papers_mrf("q")),
+        Method(
+            "mrf_reg_adv",
+            "mrf_reg with advantage fusion (docs/mrf.md, 'A known weakness'); Hungry-Thirsty's MRF_7",
+            papers_mrf("advantage"),
+        ),
+        Method(
+            "mrf_reg_kl1",
+            "mrf_reg with kl_coef 1, the paper's Eq. 8 as written, where the env's paper form tunes another",
+            papers_mrf("q", kl_coef=1.0),
+        ),
+        Method("mrf_paper", "mrf.yml's entry in the paper's form (transfer: paper, kl_coef 1)", paper_form_with()),
+        Method(
+            "mrf_guided",
+            "mrf_paper plus the critic-guided pull towards the auxiliary that Q_o rates best",
+            paper_form_with(guide_coef=10.0),
+        ),
+        Method(
+            "mrf_scheduled",
+            "mrf_paper with scheduled behaviour: auxiliaries act segments of 100 steps",
+            paper_form_with(behaviour="scheduled", auxiliary_segment_length=100),
+        ),
+        Method("mrf_default", "mrf.yml's entry as it is: MRF's default (docs/mrf.md, 'Transfer')", mrf_entry()),
+        # Hopper's entry trains EDAC's 5 critics per component with EDAC's diversity term (An et al. 2021), at 17-24x
+        # SAC's wall time per step: what the ensemble buys, the entry's net otherwise
+        Method(
+            "mrf_default_2q",
+            "Hopper's ensemble ablation: mrf_default with SAC's 2 critics and no EDAC diversity term",
+            mrf_entry(fixed(critic_diversity_coef=0.0, policy_kwargs={"net_arch": [256, 256], "n_critics": 2})),
+            envs=("HopperShaped-v5",),
+        ),
+        Method(
+            "mrf_5",
+            "Hungry-Thirsty's MRF_5 (Sec. 4.2): mrf_reg_adv on r1..r3 and the f = 0 auxiliary",
+            papers_mrf("advantage", env_kwargs={"distance_shaping": False}),
+            envs=("HungryThirsty-v0",),
+        ),
+        Method("dqn", "SB3's DQN on r_o", Recipe("dqn", "dqn_original.yml"), actions="Discrete"),
+        Method("sac_gsde", "the zoo's tuned SAC with gSDE on r_o (Mountain Car)", Recipe("sac", "sac_gsde.yml")),
+        Method(
+            "tqc",
+            "sb3-contrib's TQC on r_o with the zoo's tuned entry of the underlying task",
+            Recipe("tqc", "tqc_original.yml"),
+            actions="Box",
+        ),
+    )
 }
-# What answers "does transfer beat the baselines": the three SAC baselines, the paper, and the candidates for the
-# default: both mechanisms with the episode-return bound, with auxiliaries acting to the episode's end, that with
-# SAC's objective for pi_o (lambda and Eq. 5 then only diagnostics), and that with the evaluated guide (the
-# recommended set, docs/mrf.md).
-TRANSFER_SUITE_METHODS = (
-    "sac",
-    "sac_rs",
-    "sac_pbrs",
-    "mrf_paper",
-    "mrf_transfer_ret",
-    "mrf_transfer_hold",
-    "mrf_transfer_hold_sac",
-    "mrf_transfer_eval",
-)
+ALL_METHODS = tuple(METHODS)
+
+BASELINES = ("sac", "sac_rs", "sac_pbrs")
+# The paper's three MRF variants, on every env
+PAPER_METHODS = ("mrf", "mrf_reg", "mrf_reg_adv")
+# Transfer beyond Eq. 8 (docs/mrf.md, "Transfer"): the paper's form, each mechanism added alone, and MRF's default
+TRANSFER_METHODS = ("mrf_paper", "mrf_guided", "mrf_scheduled", "mrf_default")
 # +100 at the goal minus 0.1 a^2: 90 or more is a goal reached at a small energy cost (MRF's target in 20k steps).
 MOUNTAIN_CAR = EnvSetup(
     budgets={"small": 20_000, "full": 50_000},
@@ -197,9 +259,9 @@ MOUNTAIN_CAR = EnvSetup(
     eval_episodes=5,
     solve_threshold=90.0,
     discrete=False,
-    methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, PAPER_BOUND_METHOD, *TRANSFER_METHODS, "sac_gsde", "tqc"),
+    methods=(*BASELINES, *PAPER_METHODS, "mrf_reg_kl1", *TRANSFER_METHODS, "sac_gsde", "tqc"),
     # Under Eq. 8 (kl_coef 1) pi_o did not follow the speed policy, which scored 93-98 while pi_o stayed at 0; the
-    # mrf.yml entries set 100 until the recommended set, which has no kl_coef, became MRF's default
+    # mrf.yml entries set 100 until MRF's default, which has no KL term, replaced the paper's form there
     paper_form_hyperparams={"kl_coef": 100.0},
 )
 ENVS: dict[str, EnvSetup] = {
@@ -211,7 +273,7 @@ ENVS: dict[str, EnvSetup] = {
         solve_threshold=90.0,
         discrete=True,
         potential="sb3_mrf.shaping_sets.random_walk_potential",
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS, "dqn"),
+        methods=(*BASELINES, *PAPER_METHODS, *TRANSFER_METHODS, "dqn"),
     ),
     # r_o: 1 per step when not hungry, 200 steps. No accepted "solved" level: none is claimed.
     # Sec. 4.2 compares MRF_0 (sac: discrete SAC, no shaping), MRF_5 (mrf_5) and MRF_7 (mrf_reg_adv).
@@ -221,8 +283,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=None,
         discrete=True,
-        methods=("sac", "sac_rs", NOVELTY_METHOD, *MRF_METHODS, *HUNGRY_THIRSTY_LISTS, *TRANSFER_METHODS, "dqn"),
-        component_lists=HUNGRY_THIRSTY_LISTS,
+        methods=("sac", "sac_rs", "sac_novelty", *PAPER_METHODS, "mrf_5", *TRANSFER_METHODS, "dqn"),
         paper_form_hyperparams={"env_wrapper": None},
     ),
     # The paper's task and shaping (approach and the adverse away) and the zoo's standard id with the speed and
@@ -231,7 +292,7 @@ ENVS: dict[str, EnvSetup] = {
     # mrf.yml's entry of the paper's task adds a novelty term, as Hungry-Thirsty's does
     "MountainCarContinuousShaped-v1": replace(
         MOUNTAIN_CAR,
-        methods=(*MOUNTAIN_CAR.methods, NOVELTY_METHOD),
+        methods=(*MOUNTAIN_CAR.methods, "sac_novelty"),
         paper_form_hyperparams={**MOUNTAIN_CAR.paper_form_hyperparams, "env_wrapper": None},
     ),
     "MountainCarContinuous-v0": MOUNTAIN_CAR,
@@ -242,17 +303,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=50.0,
         discrete=False,
-        methods=(
-            "sac",
-            "sac_rs",
-            "sac_pbrs",
-            SAC_LONG_HORIZON_METHOD,
-            *MRF_METHODS,
-            *TRANSFER_METHODS,
-            *SUMMED_METHODS,
-            MRF_SUMMED_SAC_METHOD,
-            "tqc",
-        ),
+        methods=(*BASELINES, *PAPER_METHODS, *TRANSFER_METHODS, "tqc"),
         dense_return=True,
         small_hyperparams={"learning_starts": 2_000},
         # the paper's four terms, where mrf.yml's entry ships their sum as the only term
@@ -265,40 +316,25 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=2500.0,
         discrete=False,
-        methods=("sac", "sac_rs", "sac_pbrs", *MRF_METHODS, *TRANSFER_METHODS, TWO_CRITICS_METHOD, "tqc"),
+        methods=(*BASELINES, *PAPER_METHODS, *TRANSFER_METHODS, "mrf_default_2q", "tqc"),
         small_hyperparams={"learning_starts": 2_000},
     ),
 }
+# What answers "does transfer beat the baselines": the SAC baselines, the paper's form and MRF's default, with the
+# tuned single-reward learner of the env's action space, DQN (Discrete) or TQC (Box)
+TRANSFER_SUITE_METHODS = (*BASELINES, "mrf_paper", "mrf_default", "dqn", "tqc")
 SUITES: dict[str, dict[str, tuple[str, ...]]] = {
     "paper": {env_id: setup.methods for env_id, setup in ENVS.items()},
     # Sec. 4.1 alone
     "random_walk": {"RandomWalk-v0": ENVS["RandomWalk-v0"].methods},
     # Sec. 4.2 alone: MRF_0, MRF_5, MRF_7
     "hungry_thirsty": {"HungryThirsty-v0": ("sac", "mrf_5", "mrf_reg_adv")},
-    # Transfer against the baselines, on every env that has them (Hungry-Thirsty has no potential: no sac_pbrs),
-    # with the tuned single-reward learner of the env's action space: DQN (Discrete) or TQC (Box)
+    # on every env, those of its methods (Hungry-Thirsty has no potential: no sac_pbrs)
     "transfer": {
-        env_id: tuple(method for method in (*TRANSFER_SUITE_METHODS, "dqn", "tqc") if method in setup.methods)
+        env_id: tuple(method for method in TRANSFER_SUITE_METHODS if method in setup.methods)
         for env_id, setup in ENVS.items()
     },
 }
-ALL_METHODS = (
-    "sac",
-    "sac_rs",
-    "sac_pbrs",
-    NOVELTY_METHOD,
-    SAC_LONG_HORIZON_METHOD,
-    *MRF_METHODS,
-    PAPER_BOUND_METHOD,
-    *TRANSFER_METHODS,
-    TWO_CRITICS_METHOD,
-    *SUMMED_METHODS,
-    MRF_SUMMED_SAC_METHOD,
-    *HUNGRY_THIRSTY_LISTS,
-    "dqn",
-    "sac_gsde",
-    "tqc",
-)
 
 
 RunKey = tuple[str, str, int]  # (env, method, seed)
@@ -349,157 +385,48 @@ def is_finished(spec: RunSpec) -> bool:
 
 def make_run_spec(env_id: str, method: str, seed: int, budget: str, out: str) -> RunSpec:
     """
-    The zoo invocation of one method on one env.
+    The zoo run of one method of ``METHODS`` on one env: its recipe there, the benchmark's callbacks (MRF's
+    diagnostics, and the dense return where the env has one) and the budget's overrides.
 
-    - ``sac``, ``sac_rs``, ``sac_pbrs``: SB3's SAC with ``hyperparams/sac_{original,shaping,potential}.yml``
-      on Box actions. On Discrete actions (no SB3 SAC), MRF with n = 0 (discrete SAC, the paper's MRF_0)
-      from ``mrf.yml``'s entry, its shaping set emptied by ``EmptyShapingWrapper`` after, for ``sac_rs``,
-      summing it into the reward, or, for ``sac_pbrs``, adding the env's potential-based term.
-    - ``mrf_n0_rs``: that MRF with n = 0 on the summed reward, on any env (Box too): ``sac_rs`` inside MRF.
-    - ``sac_long``: as ``sac`` with ``gamma`` 0.999 (``LONG_HORIZON_GAMMA``), the control of ``mrf_transfer_eval_long``.
-    - ``sac_novelty``: as ``sac`` with the novelty term of ``mrf.yml``'s entry summed into the reward
-      (``novelty_bonus_wrappers``; Hungry-Thirsty and the paper's Mountain Car).
-    - ``mrf``: ``mrf.yml`` with ``reg_coef 0`` (the paper's basic MRF), raw-Q fusion.
-    - ``mrf_reg``: ``mrf.yml``'s ``reg_coef`` (MRF's default 1.0 where the entry sets none), raw-Q fusion.
-    - ``mrf_reg_adv``: as ``mrf_reg`` with ``fusion: advantage`` (docs/mrf.md, "A known weakness").
-    - ``mrf_reg_kl1``: as ``mrf_reg`` with ``kl_coef: 1``, the paper's Eq. 8, where ``paper_form_hyperparams`` sets
-      another.
-      These four run the paper's form (``PAPER_FORM``) with the env's ``paper_form_hyperparams``.
-    - ``mrf_paper``, ``mrf_guided``, ``mrf_scheduled``, ``mrf_transfer``, ...: ``mrf.yml``'s entry with
-      ``kl_coef: 1`` and the transfer options of ``TRANSFER_METHODS``; ``mrf_transfer_eval`` is MRF's default, and
-      ``mrf_transfer_eval_long`` that with ``target_gamma`` 0.999, ``mrf_transfer_eval_long_margin`` that with
-      ``guide_margin`` 0.1.
-    - ``mrf_transfer_eval_2q`` (Hopper): ``mrf_transfer_eval`` with SAC's 2 critics per component in place of
-      the entry's EDAC ensemble of 5 and its diversity term.
-    - ``mrf_transfer_eval_summed`` (Lunar Lander's suite; defined on every env whose entry emits terms):
-      ``mrf_transfer_eval`` with ``SummedShapingTerm`` after the entry's wrappers, the sum of its terms as one more;
-      ``mrf_transfer_eval_summed_only`` with the sum as the only term, and its variants in ``SUMMED_METHODS`` with
-      one option more each (``_avg``, ``_acting``, ``_64``; ``_twice``: that at [64, 64] with a second copy of the sum).
-    - ``mrf_5`` (Hungry-Thirsty, Sec. 4.2): ``mrf.yml``'s entry in the paper's form with the paper's MRF_5
-      shaping list (``EnvSetup.component_lists``). The paper's MRF_7 is ``mrf_reg_adv``.
-    - ``dqn``: SB3's DQN, ``hyperparams/dqn_original.yml`` (discrete envs).
-    - ``sac_gsde``: the zoo's tuned SAC with gSDE, ``hyperparams/sac_gsde.yml`` (Mountain Car).
-    - ``tqc``: sb3-contrib's TQC on ``r_o`` with the zoo's tuned entry of the underlying task,
-      ``hyperparams/tqc_original.yml`` (Box envs).
+    A ValueError says why the method is not defined on the env: its action space, an env of its own, a term or
+    potential the env lacks, or no entry of the env in its conf.
     """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}, expected one of {ALL_METHODS}")
     setup = ENVS[env_id]
+    recipe = METHODS[method].recipe_on(env_id, setup)
     folder = os.path.join(out, "runs", env_id, method, f"seed{seed}")
     spec = RunSpec(
         env_id=env_id,
         method=method,
         seed=seed,
-        algo="mrf",
-        conf=config_path("mrf.yml"),
+        algo=recipe.algo,
+        conf=config_path(recipe.conf),
         n_timesteps=setup.budgets[budget],
         eval_freq=setup.eval_freq[budget],
         eval_episodes=setup.eval_episodes,
         folder=folder,
+        # a copy: the runner and the callers change a spec's hyperparams in place
+        hyperparams=copy.deepcopy(recipe.hyperparams(env_id, setup)),
     )
-    diagnostics = {
-        "sb3_mrf.callbacks.BenchmarkDiagnosticsCallback": {
-            "log_path": os.path.join(folder, "diagnostics.npz"),
-            "eval_freq": setup.eval_freq[budget],
-            "n_eval_episodes": setup.eval_episodes,
-        }
-    }
-    sac_confs = {
-        "sac": "sac_original.yml",
-        "sac_rs": "sac_shaping.yml",
-        "sac_pbrs": "sac_potential.yml",
-        NOVELTY_METHOD: "sac_original.yml",
-        SAC_LONG_HORIZON_METHOD: "sac_original.yml",
-    }
-    if method in sac_confs and not setup.discrete:
-        spec.algo, spec.conf = "sac", config_path(sac_confs[method])
-        if method == NOVELTY_METHOD:
-            spec.hyperparams = {"env_wrapper": novelty_bonus_wrappers(env_id)}
-    elif method in sac_confs or method == MRF_SUMMED_SAC_METHOD:
-        wrappers: list[Any] = []
-        if method in ("sac_rs", MRF_SUMMED_SAC_METHOD):
-            wrappers.append("sb3_mrf.wrappers.SummedShapingWrapper")
-        elif method == NOVELTY_METHOD:
-            wrappers += novelty_bonus_wrappers(env_id)
-        elif method == "sac_pbrs":
-            if setup.potential is None:
-                raise ValueError(f"sac_pbrs is not defined on {env_id}: it has no state potential")
-            gamma = read_zoo_entry(spec.conf, env_id).get("gamma", 0.99)
-            wrappers.append({"sb3_mrf.shaping_sets.PotentialShaping": {"potential": setup.potential, "gamma": gamma}})
-        wrappers.append("sb3_mrf.wrappers.EmptyShapingWrapper")
-        # n = 0 with nothing added: the yml's f = 0 auxiliary would make it MRF with m = 1, not SAC
-        # target_gamma None: with n = 0, Q_o is the one critic, and an entry's target_gamma would be SAC's gamma
-        spec.hyperparams = {
-            "env_wrapper": wrappers,
-            "callback": [diagnostics],
-            "original_reward_auxiliary": False,
-            "target_gamma": None,
-        }
-        if method == MRF_SUMMED_SAC_METHOD and not setup.discrete:
-            summed_sac = read_zoo_entry(config_path(sac_confs["sac_rs"]), env_id)
-            spec.hyperparams["policy_kwargs"] = summed_sac["policy_kwargs"]
-    elif method in (*MRF_METHODS, PAPER_BOUND_METHOD):
-        entry = read_zoo_entry(spec.conf, env_id)
-        reg_coef = 0.0 if method == "mrf" else float(entry.get("reg_coef", 1.0))
-        fusion = "advantage" if method == "mrf_reg_adv" else "q"
-        spec.hyperparams = {"reg_coef": reg_coef, "fusion": fusion, "callback": [diagnostics]}
-        spec.hyperparams.update({**TRANSFER_METHODS["mrf_paper"], **setup.paper_form_hyperparams})
-        if method == PAPER_BOUND_METHOD:
-            spec.hyperparams["kl_coef"] = 1.0
-    elif method in TRANSFER_METHODS:
-        spec.hyperparams = {**TRANSFER_METHODS[method], "kl_coef": 1.0, "callback": [diagnostics]}
-    elif method == TWO_CRITICS_METHOD:
-        if method not in setup.methods:
-            raise ValueError(f"{method} is Hopper's ensemble ablation (HopperShaped-v5), not defined on {env_id}")
-        recommended = TRANSFER_METHODS["mrf_transfer_eval"]
-        spec.hyperparams = {**recommended, **TWO_CRITICS_HYPERPARAMS, "kl_coef": 1.0, "callback": [diagnostics]}
-    elif method in SUMMED_METHODS:
-        options = dict(SUMMED_METHODS[method])
-        summed = [{SUMMED_TERM_WRAPPER: {"keep_terms": options.pop("keep_terms")}}]
-        if options.pop("second_copy", False):
-            # the sum of the one summed term, appended: the same reward again
-            summed.append({SUMMED_TERM_WRAPPER: {"name": "summed_2"}})
-        # the sum of the env's own terms, not of a sum the entry ships (Lunar Lander's)
-        term_wrappers = [wrapper for wrapper in entry_wrappers(env_id) if wrapper_name(wrapper) != SUMMED_TERM_WRAPPER]
-        spec.hyperparams = {
-            **TRANSFER_METHODS["mrf_transfer_eval"],
-            # measured with Q_o at gamma, before Lunar Lander's entry set target_gamma
-            "target_gamma": None,
-            **options,
-            "kl_coef": 1.0,
-            "callback": [diagnostics],
-            "env_wrapper": [*term_wrappers, *summed],
-        }
-    elif method in setup.component_lists:
-        spec.hyperparams = {"env_kwargs": setup.component_lists[method], "callback": [diagnostics]}
-        spec.hyperparams.update({**TRANSFER_METHODS["mrf_paper"], **setup.paper_form_hyperparams})
-    elif method in HUNGRY_THIRSTY_LISTS:
-        raise ValueError(f"{method} is one of Hungry-Thirsty's shaping lists (Sec. 4.2), not defined on {env_id}")
-    elif method == "dqn":
-        if not setup.discrete:
-            raise ValueError(f"dqn needs Discrete actions, {env_id} has Box actions")
-        spec.algo, spec.conf = "dqn", config_path("dqn_original.yml")
-    elif method == "sac_gsde":
-        spec.algo, spec.conf = "sac", config_path("sac_gsde.yml")
-    elif method == "tqc":
-        if setup.discrete:
-            raise ValueError(f"tqc needs Box actions, {env_id} has Discrete actions")
-        spec.algo, spec.conf = "tqc", config_path("tqc_original.yml")
-    else:
-        raise ValueError(f"unknown method {method!r}, expected one of {ALL_METHODS}")
-    if method == SAC_LONG_HORIZON_METHOD:
-        spec.hyperparams["gamma"] = LONG_HORIZON_GAMMA
+    if env_id not in read_zoo_config(spec.conf):
+        raise ValueError(f"{recipe.conf} has no entry for {env_id}: {method} is absent there")
+    logs = {"sb3_mrf.callbacks.BenchmarkDiagnosticsCallback": "diagnostics.npz"} if recipe.algo == "mrf" else {}
     if setup.dense_return:
-        dense = {
-            "sb3_mrf.callbacks.DenseReturnCallback": {
-                "log_path": os.path.join(folder, "dense.npz"),
-                "eval_freq": setup.eval_freq[budget],
-                "n_eval_episodes": setup.eval_episodes,
+        logs["sb3_mrf.callbacks.DenseReturnCallback"] = "dense.npz"
+    if logs:
+        spec.hyperparams["callback"] = [
+            {
+                callback: {
+                    "log_path": os.path.join(folder, name),
+                    "eval_freq": spec.eval_freq,
+                    "n_eval_episodes": spec.eval_episodes,
+                }
             }
-        }
-        spec.hyperparams["callback"] = [*spec.hyperparams.get("callback", []), dense]
+            for callback, name in logs.items()
+        ]
     if budget == "small":
         spec.hyperparams.update(setup.small_hyperparams)
-    if env_id not in read_zoo_config(spec.conf):
-        raise ValueError(f"{os.path.basename(spec.conf)} has no entry for {env_id}: {method} is absent there")
     return spec
 
 
@@ -511,20 +438,9 @@ def read_zoo_config(path: str) -> dict[str, Any]:
         return yaml.load(f, Loader=yaml.UnsafeLoader) or {}
 
 
-def novelty_bonus_wrappers(env_id: str) -> list[Any]:
-    """
-    The ``env_wrapper`` list of ``sac_novelty``: the env's shaping dropped, then the novelty term of its ``mrf.yml``
-    entry added and summed into the reward. The zoo's ``Monitor`` sits below, so evaluations still score ``r_o``.
-    """
-    novelty = [wrapper for wrapper in entry_wrappers(env_id) if wrapper_name(wrapper) == NOVELTY_WRAPPER]
-    if not novelty:
-        raise ValueError(f"{NOVELTY_METHOD} adds the novelty term of mrf.yml's entry, and {env_id}'s adds none")
-    return ["sb3_mrf.wrappers.EmptyShapingWrapper", *novelty, "sb3_mrf.wrappers.SummedShapingWrapper"]
-
-
 def entry_wrappers(env_id: str) -> list[Any]:
     """The ``env_wrapper`` list of the env's ``mrf.yml`` entry (the zoo takes one wrapper or a list; none: empty)."""
-    wrappers = read_zoo_entry(config_path("mrf.yml"), env_id).get("env_wrapper") or []
+    wrappers = read_zoo_entry(config_path(MRF_CONF), env_id).get("env_wrapper") or []
     return [wrappers] if isinstance(wrappers, str | dict) else list(wrappers)
 
 
