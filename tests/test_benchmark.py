@@ -150,6 +150,17 @@ def test_methods_map_to_the_shipped_configs():
         make_run_spec("RandomWalk-v0", "tqc", 0, "small", "out")
 
 
+def test_help_prints_every_method_with_its_description(capsys):
+    with pytest.raises(SystemExit) as exit_status:
+        main(["--help"])
+    assert exit_status.value.code == 0
+    lines = capsys.readouterr().out.splitlines()
+    for name, method in METHODS.items():
+        assert method.name == name
+        assert method.description and "\n" not in method.description, name
+        assert any(line.split()[:1] == [name] and line.endswith(method.description) for line in lines), name
+
+
 def test_every_method_of_every_suite_is_in_the_table():
     suite_methods = {method for suite in SUITES.values() for methods in suite.values() for method in methods}
     assert suite_methods <= set(METHODS)

@@ -23,8 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_mrf import benchmark
-from sb3_mrf.benchmark.aggregation import aggregate, read_archive
-from sb3_mrf.benchmark.methods import ALL_METHODS, ENVS, SUITES, RunSpec, is_finished, plan
+from sb3_mrf.benchmark.methods import ALL_METHODS, ENVS, METHODS, SUITES, RunSpec, is_finished, plan
 
 RunResult = tuple[RunSpec, str, float]  # (spec, status: "done", "skipped" or "failed (rc N)", seconds)
 
@@ -212,15 +211,28 @@ def write_versions(out: str, argv: Sequence[str], started_at: str) -> None:
         f.write(separator + "\n".join(lines) + "\n")
 
 
+def methods_help() -> str:
+    """The epilog of ``--help``: every method of ``METHODS`` with its description, one a line."""
+    width = max(map(len, METHODS))
+    return "methods:\n" + "\n".join(f"  {name:<{width}}  {method.description}" for name, method in METHODS.items())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = argparse.ArgumentParser(prog="python -m sb3_mrf.benchmark", description=benchmark.__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m sb3_mrf.benchmark",
+        description=benchmark.__doc__.split("\n")[0],
+        epilog=methods_help(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--suite", choices=sorted(SUITES), default="paper")
     parser.add_argument("--seeds", type=int, default=5, help="number of seeds")
     parser.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed .. first-seed + seeds - 1")
     parser.add_argument("--budget", choices=("small", "full"), default="small")
     parser.add_argument("--envs", nargs="+", choices=sorted(ENVS), help="only these envs")
-    parser.add_argument("--methods", nargs="+", choices=ALL_METHODS, help="only these methods")
+    parser.add_argument(
+        "--methods", nargs="+", choices=ALL_METHODS, metavar="METHOD", help="only these methods (below)"
+    )
     parser.add_argument("--n-timesteps", type=int, help="override the budget's steps (and eval every 1/10 of it)")
     parser.add_argument("--jobs", type=int, default=2, help="runs in parallel on this machine (or in a local Ray)")
     parser.add_argument(
@@ -236,6 +248,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--force", action="store_true", help="redo finished runs")
     parser.add_argument("--aggregate-only", action="store_true", help="train nothing, aggregate what exists")
     args = parser.parse_args(argv)
+    # imported after parsing, so that --help does not wait for the figures' matplotlib
+    from sb3_mrf.benchmark.aggregation import aggregate, read_archive
+
     if args.address and args.backend != "ray":
         parser.error("--address is the Ray cluster's: it needs --backend ray")
     out = args.out or os.path.join("results", f"{args.suite}_{args.budget}")
