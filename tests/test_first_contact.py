@@ -76,3 +76,54 @@ def test_an_episode_end_without_shaping_rewards_names_the_env_the_step_and_the_f
     assert "This step ended an episode" in message
     assert "must write info['shaping_rewards'] on every step" in message
     assert model.num_timesteps == 5
+
+
+# --- MRF's own errors ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("with_env", [False, True])
+def test_loading_a_sac_file_says_it_holds_a_sac_model_and_what_to_do(tmp_path, with_env):
+    from stable_baselines3 import SAC
+
+    SAC("MlpPolicy", "Pendulum-v1", policy_kwargs=dict(net_arch=[8])).save(tmp_path / "sac")
+    with pytest.raises(ValueError) as error:
+        MRF.load(tmp_path / "sac", env=gym.make("Pendulum-v1") if with_env else None)
+    message = str(error.value)
+    assert message.startswith(
+        "This file holds a SAC model (its policy class is from stable_baselines3.sac.policies), not an MRF one: "
+        "load it with SAC's own load."
+    )
+    assert "train MRF('MlpPolicy', env) instead" in message
+    with open(tmp_path / "sac.zip", "rb") as stream, pytest.raises(ValueError, match="holds a SAC model"):
+        MRF.load(stream)
+
+
+def test_a_model_saved_by_mrf_loads_from_a_stream(tmp_path):
+    MRF("MlpPolicy", OwnEnv(), policy_kwargs=dict(net_arch=[8])).save(tmp_path / "mrf")
+    with open(tmp_path / "mrf.zip", "rb") as stream:
+        assert MRF.load(stream, env=OwnEnv()).shaping_names == OwnEnv().shaping_names
+
+
+@pytest.mark.parametrize("option", [{"use_sde": True}, {"log_std_init": -3.0}])
+@pytest.mark.parametrize("env_id", ["RandomWalk-v0", "Pendulum-v1"])
+def test_sacs_actor_options_are_refused_with_the_reason(option, env_id):
+    from sb3_mrf import ShapingRewardWrapper
+
+    env = gym.make(env_id) if env_id == "RandomWalk-v0" else ShapingRewardWrapper(gym.make(env_id), {})
+    with pytest.raises(ValueError) as error:
+        MRF("MlpPolicy", env, policy_kwargs=option)
+    assert str(error.value).startswith(
+        f"policy_kwargs {sorted(option)} are options of SAC's actor (gSDE, its initial log std), which MRF's "
+        "policies do not have: remove them."
+    )
+
+
+def test_action_noise_on_discrete_actions_is_refused_not_ignored():
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    with pytest.raises(ValueError) as error:
+        MRF("MlpPolicy", "RandomWalk-v0", action_noise=NormalActionNoise(np.zeros(1), np.ones(1)))
+    assert str(error.value) == (
+        "action_noise perturbs Box actions, and this env's actions are Discrete: remove it. Discrete policies "
+        "explore through their entropy (ent_coef, target_entropy)."
+    )

@@ -1,7 +1,9 @@
 import io
+import json
 import math
 import pathlib
 import random
+import zipfile
 from collections import defaultdict
 from typing import Any, ClassVar, NamedTuple, TypeVar
 
@@ -13,6 +15,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import open_path
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import get_parameters_by_name, polyak_update
 from stable_baselines3.common.vec_env import VecEnv
@@ -85,6 +88,8 @@ ADVANTAGE_SCALE_RATE = 0.01
 # Discrete target entropy: this fraction of the uniform policy's log |A|. Christodoulou (2019) used 0.98,
 # which keeps policies near uniform; a lower target lets them commit (see docs/mrf.md).
 DISCRETE_TARGET_ENTROPY_FRACTION = 0.5
+# Keyword arguments of SAC's policy that MRF's do not take (its actors have no gSDE): refused with that reason.
+SAC_ACTOR_OPTIONS = frozenset({"use_sde", "log_std_init", "use_expln", "clip_mean", "full_std"})
 ORIGINAL_AUXILIARY_NAME = "original"
 TARGET_NAME = "target"
 # What to try when a quantity turns NaN or infinite (docs/mrf.md, "No silent failure").
@@ -135,6 +140,33 @@ def check_observation_space(observation_space: spaces.Space | None) -> None:
         raise ValueError(
             "MRF supports Box (images included), Discrete, MultiDiscrete, MultiBinary and Dict observations, got "
             "Tuple. Make it a Dict (MultiInputPolicy), or flatten it with gymnasium.wrappers.FlattenObservation."
+        )
+
+
+def check_saved_by_mrf(path: str | pathlib.Path | io.BufferedIOBase) -> None:
+    """
+    Refuse a model file that another algorithm saved, naming it, before SB3's load fails on what MRF lacks.
+
+    :raises ValueError: if the file's policy class comes from another package's algorithm (SAC, TQC, ...)
+    """
+    file = open_path(path, "r", verbose=0, suffix="zip")
+    start = file.tell()
+    try:
+        with zipfile.ZipFile(file) as archive:
+            policy_module = json.loads(archive.read("data")).get("policy_class", {}).get("__module__", "")
+    except (zipfile.BadZipFile, KeyError, ValueError, AttributeError):
+        return  # not a readable SB3 file: SB3's own load says what is wrong
+    finally:
+        if file is path:
+            file.seek(start)  # the caller's stream, for SB3's load to read again
+        else:
+            file.close()
+    if policy_module and not policy_module.startswith("sb3_mrf."):
+        algorithm = policy_module.split(".")[-2].upper() if "." in policy_module else policy_module
+        raise ValueError(
+            f"This file holds a {algorithm} model (its policy class is from {policy_module}), not an MRF one: load it "
+            f"with {algorithm}'s own load. MRF cannot start from another algorithm's weights, since it trains one "
+            "actor and critic per shaping term: train MRF('MlpPolicy', env) instead (with no shaping term, it is SAC)."
         )
 
 
@@ -369,6 +401,18 @@ class MRF(OffPolicyAlgorithm):
                 f"MRF supports Box and Discrete action spaces, got {self.action_space}. "
                 "Map the actions onto one of them with a gymnasium.ActionWrapper."
             )
+        gaussian_actor_options = sorted(SAC_ACTOR_OPTIONS & set(self.policy_kwargs))
+        if gaussian_actor_options:
+            raise ValueError(
+                f"policy_kwargs {gaussian_actor_options} are options of SAC's actor (gSDE, its initial log std), "
+                "which MRF's policies do not have: remove them. MRF's Box policies are SAC's tanh-squashed Gaussians "
+                "with a learned state-dependent log std, without gSDE; its Discrete policies are categorical."
+            )
+        if isinstance(self.action_space, spaces.Discrete) and self.action_noise is not None:
+            raise ValueError(
+                "action_noise perturbs Box actions, and this env's actions are Discrete: remove it. Discrete policies "
+                "explore through their entropy (ent_coef, target_entropy)."
+            )
         if self.critic_diversity_coef > 0 and self.policy_kwargs.get("n_critics", 2) < 2:
             raise ValueError(
                 "critic_diversity_coef (EDAC) compares the critics of an ensemble: use policy_kwargs=dict(n_critics=K) "
@@ -476,6 +520,7 @@ class MRF(OffPolicyAlgorithm):
         a class that measurement retired: it is not unpickled, and its options map onto a ``TransferConfig``
         (``transfer_from_saved_options``).
         """
+        check_saved_by_mrf(path)
         kwargs["custom_objects"] = {"evaluated_guide": None, **(kwargs.get("custom_objects") or {})}
         return super().load(path, *args, **kwargs)
 
