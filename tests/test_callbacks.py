@@ -139,7 +139,7 @@ def greedy_return(model: MRF, component: int, env: gym.Env) -> float:
     while not done:
         with th.no_grad():
             features = model.policy.actor_features(th.as_tensor(observation[None]))
-            action = int(model.actor(features)[component].argmax(dim=-1))
+            action = int(model.policy.actor(features)[component].argmax(dim=-1))
         observation, reward, terminated, truncated, _ = env.step(action)
         total, done = total + float(reward), terminated or truncated
     return total

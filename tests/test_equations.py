@@ -124,7 +124,7 @@ def test_discrete_critic_targets_are_r_o_plus_each_components_shaping_and_its_ow
     assert logged == {}
 
     with th.no_grad():
-        next_log_probs = model.actor(next_features.actor)  # [C, B, n]
+        next_log_probs = model.policy.actor(next_features.actor)  # [C, B, n]
         next_q = model.critic_target(next_features.critic).min(dim=1).values  # [C, B, n]
         current_q = model.critic(features.critic)  # [C, K, B, n]
     expected = 0.0
@@ -148,7 +148,7 @@ def test_box_critic_targets_are_r_o_plus_each_components_shaping_and_its_own_sof
     loss, _ = model._critic_loss(data, features.critic, next_features, ent_coef)
 
     with th.no_grad():
-        next_mean, next_log_std = model.actor(next_features.actor)  # [C, B, A]
+        next_mean, next_log_std = model.policy.actor(next_features.actor)  # [C, B, A]
         current_q = model.critic(features.critic, data.actions)  # [C, K, B]
         expected = 0.0
         for c, shaping in enumerate(shaping_of(model, data)):
@@ -194,7 +194,7 @@ def test_discrete_auxiliary_policy_loss_is_sac_per_auxiliary_and_leaves_pi_o_out
     loss = model._auxiliary_policy_loss(soft_values)
 
     with th.no_grad():
-        log_probs, q_values = model.actor(features.actor), model.critic(features.critic).min(dim=1).values  # [C, B, n]
+        log_probs, q_values = model.policy.actor(features.actor), model.critic(features.critic).min(dim=1).values  # [C, B, n]
     # E_s E_{a ~ pi_i}[alpha_i log pi_i(a|s) - min_k Q_i(s, a)], exact over a, for the auxiliaries only
     expected = sum(
         (log_probs[i].exp() * (ent_coef[i] * log_probs[i] - q_values[i])).sum(dim=-1).mean()
@@ -210,7 +210,7 @@ def test_box_auxiliary_policy_loss_is_sac_per_auxiliary(fixed_noise):
     loss = model._auxiliary_policy_loss(model._soft_state_values(features, model.critic, ent_coef)[0])
 
     with th.no_grad():
-        mean, log_std = model.actor(features.actor)  # [C, B, A]
+        mean, log_std = model.policy.actor(features.actor)  # [C, B, A]
         expected = 0.0
         for i in range(model.n_auxiliary):
             action, log_prob, _ = squashed_sample(mean[i], log_std[i])  # a ~ pi_i(.|s), reparameterised
@@ -246,10 +246,10 @@ def test_each_temperature_follows_sacs_rule_on_its_own_policys_log_probabilities
 
     with th.no_grad():
         if model.policy.discrete:
-            log_probs = model.actor(features.actor)  # [C, B, n]
+            log_probs = model.policy.actor(features.actor)  # [C, B, n]
             own_log_prob = (log_probs.exp() * log_probs).sum(dim=-1)  # E_{a ~ pi_c} log pi_c(a|s) [C, B]
         else:
-            mean, log_std = model.actor(features.actor)
+            mean, log_std = model.policy.actor(features.actor)
             own_log_prob = th.stack([squashed_sample(mean[c], log_std[c])[1] for c in range(len(mean))])  # [C, B]
     # d/d log alpha_c of -log alpha_c (log pi_c(a|s) + H_target), a ~ pi_c
     expected_grad = -(own_log_prob + target_entropy).mean(dim=1).float()  # [C]
@@ -280,11 +280,11 @@ def test_discrete_distillation_bound_by_hand_divides_every_q_i_by_alpha_o(kl_coe
     # alpha_o differs from every auxiliary temperature, so dividing by any alpha_i would change the bound
     ent_coef = set_temperatures(model, [0.5, 1.0, 2.0, 0.3])
     features = model.policy.features(hand_built_batch(model).observations)
-    log_probs = model.actor(features.actor)  # [C, B, n]
+    log_probs = model.policy.actor(features.actor)  # [C, B, n]
     bound, _, diagnostics = model._distillation_terms(features, CategoricalOutputs(log_probs), ent_coef)
 
     with th.no_grad():
-        log_pi = model.actor(features.actor).double().numpy()  # [C, B, n]
+        log_pi = model.policy.actor(features.actor).double().numpy()  # [C, B, n]
         q_values = model.critic(features.critic).min(dim=1).values.double().numpy()  # [C, B, n]
         z = model.lambda_net(features.critic).double().numpy()  # [m - 1, B, n]
 
@@ -318,7 +318,7 @@ def test_box_distillation_bound_with_one_auxiliary_is_sacs_objective_on_q_o_at_a
     bound, _, diagnostics = model._distillation_terms(features, outputs, ent_coef)
 
     with th.no_grad():
-        mean, log_std = model.actor(features.actor)  # [C, B, A]
+        mean, log_std = model.policy.actor(features.actor)  # [C, B, A]
         action, _, pre_tanh = squashed_sample(mean[-1], log_std[-1])  # a ~ pi_o(.|s)
         aux = th.distributions.Normal(mean[0].double(), log_std[0].double().exp())
         target = th.distributions.Normal(mean[-1].double(), log_std[-1].double().exp())
@@ -353,7 +353,7 @@ def test_lambda_weights_are_the_lambda_the_distillation_loss_uses(make_env, fusi
 def copy_sac_into_mrf(sac: SAC, mrf: MRF) -> None:
     """SAC's actor and critics, layer by layer, into MRF's one-component batched networks (``x @ W + b``)."""
     with th.no_grad():
-        hidden, _, head = mrf.actor.net
+        hidden, _, head = mrf.policy.actor.net
         hidden.weight[0].copy_(sac.actor.latent_pi[0].weight.T)
         hidden.bias[0, 0].copy_(sac.actor.latent_pi[0].bias)
         head.weight[0].copy_(th.cat([sac.actor.mu.weight, sac.actor.log_std.weight]).T)  # [mean, log std]
@@ -384,7 +384,7 @@ def test_without_shaping_one_gradient_step_is_sb3_sacs_from_the_same_weights(fix
         assert mrf.logger.name_to_value[f"train/{key}"] == pytest.approx(
             sac.logger.name_to_value[f"train/{key}"], rel=1e-4, abs=1e-6
         ), key
-    hidden, _, head = mrf.actor.net
+    hidden, _, head = mrf.policy.actor.net
     th.testing.assert_close(hidden.weight.grad[0], sac.actor.latent_pi[0].weight.grad.T, rtol=1e-5, atol=1e-6)
     sac_head_grad = th.cat([sac.actor.mu.weight.grad, sac.actor.log_std.weight.grad]).T
     th.testing.assert_close(head.weight.grad[0], sac_head_grad, rtol=1e-5, atol=1e-6)

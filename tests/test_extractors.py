@@ -254,7 +254,7 @@ def test_the_documented_network_calls_give_every_component_on_the_leading_axis(t
     obs_tensor, _ = model.policy.obs_to_tensor(observation_batch(case))
     n_components, n_critics = model.policy.n_components, model.policy.n_critics
     with th.no_grad():
-        outputs = model.actor(model.policy.actor_features(obs_tensor))
+        outputs = model.policy.actor(model.policy.actor_features(obs_tensor))
         critic_features = model.policy.features(obs_tensor).critic
         if model.policy.discrete:
             assert outputs.shape == (n_components, 8, model.action_space.n)

@@ -49,7 +49,7 @@ def fusion_on_buffer(model: MRF, size: int = 64) -> tuple[th.Tensor, th.Tensor, 
     data = model.replay_buffer.sample(size, env=model.get_vec_normalize_env())
     with th.no_grad():
         features = model.policy.features(data.observations)
-        mode = th.tanh(model.actor(features.actor)[0][-1])
+        mode = th.tanh(model.policy.actor(features.actor)[0][-1])
         values = model.critic.min_q(features.critic, mode)  # [C, B]
         fusion = model._fuse(features.critic, mode, values, None)
     return fusion.confidences, fusion.scaled_values, values[-1]

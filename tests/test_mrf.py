@@ -126,7 +126,7 @@ def test_a_kl_coef_above_one_makes_pi_o_distil_the_auxiliary_policies_that_lambd
         model.learn(600)
         obs = observation_batch(env, 256)
         with th.no_grad():
-            mean, log_std = model.actor(model.policy.actor_features(th.as_tensor(obs)))
+            mean, log_std = model.policy.actor(model.policy.actor_features(th.as_tensor(obs)))
             kl = diagonal_gaussian_kl(mean[-1], log_std[-1], mean[:-1], log_std[:-1])  # [m, B]
         return float((th.as_tensor(model.lambda_weights(obs)).T * kl).sum(dim=0).mean())
 
@@ -170,7 +170,7 @@ def test_the_similarity_regulariser_trains_the_lambda_calculator_alone_and_scale
         model.train(gradient_steps=1, batch_size=model.batch_size)
         assert model.lambda_net is not None
         lambda_grads = th.cat([parameter.grad.flatten() for parameter in model.lambda_net.parameters()])
-        modules = (model.actor, model.critic, model.critic_target)
+        modules = (model.policy.actor, model.critic, model.critic_target)
         others = th.cat([parameter.detach().flatten() for module in modules for parameter in module.parameters()])
         return lambda_grads, others, model.logger.name_to_value["train/similarity_loss"]
 

@@ -1,12 +1,13 @@
-"""MRF's batched networks compute what separate networks would."""
+"""MRF's batched networks compute what separate networks would, and ``model.actor`` is ``pi_o`` as SAC's is."""
 
 import gymnasium as gym
+import numpy as np
 import pytest
 import torch as th
 from torch import nn
 
 from sb3_mrf import MRF, ShapingRewardWrapper
-from sb3_mrf.mrf.policies import BatchedLinear, ComponentActors, ComponentCritics
+from sb3_mrf.mrf.policies import BatchedLinear, ComponentActors, ComponentCritics, squashed_gaussian_log_prob
 
 N_COMPONENTS, N_CRITICS, BATCH, FEATURES, ACTIONS = 4, 2, 5, 3, 2
 
@@ -101,7 +102,7 @@ def test_shared_trunks_learn_and_round_trip(make_env, extra, tmp_path):
     assert th.isfinite(th.cat([p.flatten() for p in model.policy.parameters()])).all()
     model.save(tmp_path / "model")
     loaded = MRF.load(tmp_path / "model", env=make_env())
-    assert loaded.critic.shared_trunk and loaded.actor.trunk is not None
+    assert loaded.critic.shared_trunk and loaded.policy.actor.trunk is not None
     obs = loaded.observation_space.sample()
     assert (loaded.predict(obs, deterministic=True)[0] == model.predict(obs, deterministic=True)[0]).all()
 
@@ -115,3 +116,75 @@ def test_target_min_q_at_several_actions_is_the_target_rows_min_q(shared_trunk):
     features, actions = th.randn(7, 5), th.rand(4, 7, 2) * 2 - 1  # [B, F], [N, B, A]
     expected = th.stack([critics.min_q(features, actions[n])[-1] for n in range(4)])  # [N, B]
     th.testing.assert_close(critics.target_min_q_at(features, actions), expected)
+
+
+# --- model.actor: pi_o with SAC's Actor surface ----------------------------------------------------------------
+
+
+def actor_model(env_id: str) -> MRF:
+    env = gym.make(env_id)
+    if env_id == "Pendulum-v1":
+        env = ShapingRewardWrapper(env, {"upright": lambda obs, action, next_obs, info: float(next_obs[0])})
+    return MRF("MlpPolicy", env, policy_kwargs=dict(net_arch=[16]), learning_starts=20, batch_size=16, seed=0)
+
+
+def observations_of(model: MRF) -> np.ndarray:
+    return np.stack([model.observation_space.sample() for _ in range(6)])
+
+
+@pytest.mark.parametrize("env_id", ["Pendulum-v1", "RandomWalk-v0"])
+def test_model_actor_is_pi_o_as_sacs_actor_reads_it(env_id):
+    model = actor_model(env_id).learn(60)
+    observations = observations_of(model)
+    obs_tensor, _ = model.policy.obs_to_tensor(observations)
+    with th.no_grad():
+        th.testing.assert_close(
+            model.actor(obs_tensor, deterministic=True), model.policy.component_action(obs_tensor, -1, True)
+        )
+        th.manual_seed(1)
+        action, log_prob = model.actor.action_log_prob(obs_tensor)
+        outputs = model.policy.actor(model.policy.actor_features(obs_tensor))
+    assert log_prob.shape == (len(observations),)
+    if model.policy.discrete:
+        expected = outputs[-1].gather(-1, action.unsqueeze(-1)).squeeze(-1)  # log pi_o(a|s) of the drawn actions
+    else:
+        pre_tanh = th.atanh(action.clamp(-1 + 1e-6, 1 - 1e-6))
+        expected = squashed_gaussian_log_prob(pre_tanh, outputs[0][-1], outputs[1][-1])
+    th.testing.assert_close(log_prob, expected, rtol=1e-3, atol=1e-3)
+    np.testing.assert_array_equal(
+        model.actor.predict(observations, deterministic=True)[0], model.predict(observations, deterministic=True)[0]
+    )
+    assert model.actor.features_extractor is model.policy.actor.features_extractor
+    assert model.actor.optimizer is model.policy.actor.optimizer
+
+
+def test_model_actor_is_a_view_that_training_moves_not_a_copy():
+    model = actor_model("Pendulum-v1").learn(30)
+    actor = model.actor
+    observations = observations_of(model)
+    before = actor.predict(observations, deterministic=True)[0]
+    model.learn(60, reset_num_timesteps=False)
+    after = actor.predict(observations, deterministic=True)[0]
+    assert not np.allclose(before, after)
+    np.testing.assert_array_equal(after, model.predict(observations, deterministic=True)[0])
+
+
+def test_model_actor_predicts_pi_o_while_an_auxiliary_is_acting():
+    model = actor_model("Pendulum-v1").learn(60)
+    observations = observations_of(model)
+    with model.policy.acting_as(0):
+        auxiliary = model.predict(observations, deterministic=True)[0]
+        target = model.actor.predict(observations, deterministic=True)[0]
+    np.testing.assert_array_equal(target, model.predict(observations, deterministic=True)[0])
+    assert not np.allclose(auxiliary, target)
+
+
+@pytest.mark.parametrize("env_id", ["Pendulum-v1", "RandomWalk-v0"])
+def test_model_actor_saves_and_loads_as_sacs_actor_does(tmp_path, env_id):
+    model = actor_model(env_id).learn(60)
+    observations = observations_of(model)
+    expected = model.actor.predict(observations, deterministic=True)[0]
+    model.actor.save(tmp_path / "actor.pkl")
+    loaded = type(model.actor).load(tmp_path / "actor.pkl", device="cpu")
+    np.testing.assert_array_equal(loaded.predict(observations, deterministic=True)[0], expected)
+    assert loaded.device == th.device("cpu")

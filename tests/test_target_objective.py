@@ -36,7 +36,7 @@ def pi_o_gradients_of_one_update(model: MRF) -> list[th.Tensor]:
     np.random.seed(0)  # the replay buffer's draw
     th.manual_seed(0)  # the policies' samples
     model.train(gradient_steps=1, batch_size=32)
-    return [parameter.grad[-1].clone() for parameter in model.actor.parameters()]  # components on the leading axis
+    return [parameter.grad[-1].clone() for parameter in model.policy.actor.parameters()]  # components on the leading axis
 
 
 def lambda_parameters(model: MRF) -> list[th.Tensor]:
@@ -102,7 +102,7 @@ def test_under_sac_and_guided_the_loss_is_sacs_plus_exactly_the_guides_pull(env_
     if not guide_preferred:
         # Every auxiliary policy a copy of pi_o: Q_o rates their actions as pi_o's, so no state is guided.
         with th.no_grad():
-            for parameter in model.actor.parameters():
+            for parameter in model.policy.actor.parameters():
                 parameter[:-1] = parameter[-1:]
     features = model.policy.features(model.replay_buffer.sample(32).observations)
     ent_coef = model._ent_coefs()

@@ -187,7 +187,7 @@ def test_guided_loss_is_the_paper_loss_where_no_guide_is_preferred(env_id):
     model.learn(60)
     # Every auxiliary policy a copy of pi_o: Q_o rates their actions as pi_o's, so no state is guided.
     with th.no_grad():
-        for parameter in model.actor.parameters():
+        for parameter in model.policy.actor.parameters():
             parameter[:-1] = parameter[-1:]
     data = model.replay_buffer.sample(32)
     features = model.policy.features(data.observations)

@@ -40,14 +40,13 @@ from sb3_mrf.mrf.fusion import (
 )
 from sb3_mrf.mrf.policies import (
     CnnPolicy,
-    ComponentActors,
-    ComponentCategoricalActors,
     ComponentCritics,
     Features,
     LambdaCalculator,
     MlpPolicy,
     MRFPolicy,
     MultiInputPolicy,
+    TargetActor,
     sample_squashed_gaussian,
     squashed_gaussian_log_prob,
 )
@@ -254,7 +253,7 @@ class MRF(OffPolicyAlgorithm):
         "MultiInputPolicy": MultiInputPolicy,
     }
     policy: MRFPolicy
-    actor: ComponentActors | ComponentCategoricalActors
+    actor: TargetActor
     critic: ComponentCritics
     critic_target: ComponentCritics
     lambda_net: LambdaCalculator | None
@@ -525,7 +524,7 @@ class MRF(OffPolicyAlgorithm):
         return super().load(path, *args, **kwargs)
 
     def _create_aliases(self) -> None:
-        self.actor = self.policy.actor
+        self.actor = self.policy.target_actor
         self.critic = self.policy.critic
         self.critic_target = self.policy.critic_target
         self.lambda_net = self.policy.lambda_net
@@ -629,12 +628,12 @@ class MRF(OffPolicyAlgorithm):
         :return: the soft values ``[C, B]``, ``E log pi_c(a|s)`` ``[C, B]`` and the policies' outputs
         """
         if self.policy.discrete:
-            log_probs = self.actor(features.actor)  # [C, B, n_actions]
+            log_probs = self.policy.actor(features.actor)  # [C, B, n_actions]
             probs = log_probs.exp()
             q_values = critic.min_q(features.critic)  # [C, B, n_actions]
             soft_values = (probs * (q_values - ent_coef.view(-1, 1, 1) * log_probs)).sum(dim=-1)  # [C, B]
             return soft_values, (probs * log_probs).sum(dim=-1), CategoricalOutputs(log_probs)
-        mean, log_std = self.actor(features.actor)  # [C, B, A]
+        mean, log_std = self.policy.actor(features.actor)  # [C, B, A]
         actions, pre_tanh, log_prob = sample_squashed_gaussian(mean, log_std)  # [C, B, A], [C, B, A], [C, B]
         soft_values = critic.min_q(features.critic, actions) - ent_coef.unsqueeze(1) * log_prob  # [C, B]
         return soft_values, log_prob, GaussianOutputs(mean, log_std, actions[-1], pre_tanh[-1])
@@ -982,10 +981,10 @@ class MRF(OffPolicyAlgorithm):
         critic = self.critic if critic is None else critic
         with th.no_grad():
             if self.policy.discrete:
-                log_probs = self.actor(features.actor) if outputs is None else outputs.log_probs  # [C, B, n]
+                log_probs = self.policy.actor(features.actor) if outputs is None else outputs.log_probs  # [C, B, n]
                 q_target = critic.min_q(features.critic)[-1]  # [B, n]
                 return q_target.gather(-1, log_probs.argmax(dim=-1).T).T  # [C, B]
-            mean = self.actor(features.actor)[0] if outputs is None else outputs.mean  # [C, B, A]
+            mean = self.policy.actor(features.actor)[0] if outputs is None else outputs.mean  # [C, B, A]
             return critic.target_min_q_at(features.critic, th.tanh(mean))  # [C, B]
 
     def _temperature_loss(self, expected_log_prob: th.Tensor) -> th.Tensor:
@@ -1039,7 +1038,7 @@ class MRF(OffPolicyAlgorithm):
         Nothing here plays an episode: every environment step is the rollout's, counted in ``num_timesteps``.
         """
         self.policy.set_training_mode(True)
-        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        optimizers = [self.policy.actor.optimizer, self.critic.optimizer]
         if self.lambda_net is not None:
             optimizers.append(self.lambda_net.optimizer)
         if self.ent_coef_optimizer is not None:
@@ -1093,11 +1092,11 @@ class MRF(OffPolicyAlgorithm):
                 for key, value in step_diagnostics.items():
                     diagnostics[key].append(value.cpu().numpy())
             self._check_finite("policy", policy_loss, data, gradient_step)
-            self.actor.optimizer.zero_grad()
+            self.policy.actor.optimizer.zero_grad()
             if self.lambda_net is not None:
                 self.lambda_net.optimizer.zero_grad()
             policy_loss.backward()
-            self.actor.optimizer.step()
+            self.policy.actor.optimizer.step()
             # Under objective="sac" the lambda calculator has a loss on diagnostic steps only.
             if self.lambda_net is not None and distils:
                 self.lambda_net.optimizer.step()
@@ -1205,9 +1204,9 @@ class MRF(OffPolicyAlgorithm):
             if self.n_auxiliary == 0:
                 return np.zeros((critic_features.shape[0], 0), dtype=np.float32)
             if self.policy.discrete:
-                outputs: PolicyOutputs = CategoricalOutputs(self.actor(actor_features))
+                outputs: PolicyOutputs = CategoricalOutputs(self.policy.actor(actor_features))
             else:
-                mean, log_std = self.actor(actor_features)  # [C, B, A]
+                mean, log_std = self.policy.actor(actor_features)  # [C, B, A]
                 # Lambda at the mode reads no sample of pi_o: its mode stands in for one.
                 outputs = GaussianOutputs(mean, log_std, th.tanh(mean[-1]), mean[-1])
             confidences = self._fusion_at_mode(critic_features, outputs)[1]  # [m, B]

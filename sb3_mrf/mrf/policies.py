@@ -12,10 +12,12 @@ one output per action.
 
 import itertools
 import math
+import pathlib
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from typing import Any, NamedTuple
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
@@ -27,6 +29,7 @@ from stable_baselines3.common.torch_layers import (
     get_actor_critic_arch,
 )
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from stable_baselines3.common.utils import get_device
 from torch import nn
 
 
@@ -593,6 +596,11 @@ class MRFPolicy(BasePolicy):
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self.component_action(observation, self.acting_component, deterministic=deterministic)
 
+    @property
+    def target_actor(self) -> "TargetActor":
+        """``pi_o`` with the surface of SAC's ``Actor`` (``model.actor``): a view onto these networks."""
+        return TargetActor(self)
+
     def set_training_mode(self, mode: bool) -> None:
         """Train or eval mode of every network and its extractor; the target critics stay in eval mode."""
         self.actor.train(mode)
@@ -600,6 +608,79 @@ class MRFPolicy(BasePolicy):
         if self.lambda_net is not None:
             self.lambda_net.train(mode)
         self.training = mode
+
+
+class TargetActor:
+    """
+    The target policy ``pi_o`` with the surface of SAC's ``Actor``: ``model.actor``.
+
+    A view onto ``MRFPolicy``'s batched policy networks, not a copy: it holds no parameter of its own, so training
+    moves it and ``model.actor(obs)`` is always the current ``pi_o``. The auxiliary policies are reached through
+    ``MRFPolicy.component_action``, and every component's outputs at once through ``model.policy.actor``.
+
+    :param policy: the policy whose last component this is
+    """
+
+    def __init__(self, policy: "MRFPolicy"):
+        self.policy = policy
+
+    @property
+    def features_extractor(self) -> BaseFeaturesExtractor:
+        return self.policy.actor.features_extractor
+
+    @property
+    def optimizer(self) -> th.optim.Optimizer:
+        """The optimizer of every component's policy, ``pi_o``'s included (the networks are one batch)."""
+        return self.policy.actor.optimizer
+
+    @property
+    def device(self) -> th.device:
+        return self.policy.device
+
+    def __call__(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        return self.forward(obs, deterministic)
+
+    def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        """``pi_o``'s action for an observation tensor, as SAC's ``Actor.forward``: Box actions lie in ``[-1, 1]``."""
+        return self.policy.component_action(obs, -1, deterministic=deterministic)
+
+    def action_log_prob(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
+        """A sampled action of ``pi_o`` and its ``log pi_o(a|s)`` ``[B]``, as SAC's ``Actor.action_log_prob``."""
+        outputs = self.policy.actor(self.policy.actor_features(obs))
+        if self.policy.discrete:
+            distribution = th.distributions.Categorical(logits=outputs[-1])  # [B, n_actions]
+            action = distribution.sample()
+            return action, distribution.log_prob(action)
+        action, _, log_prob = sample_squashed_gaussian(outputs[0][-1], outputs[1][-1])  # [B, A], [B]
+        return action, log_prob
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict`` with ``pi_o``, whichever component is acting (an action in the env's own space)."""
+        with self.policy.acting_as(-1):
+            return self.policy.predict(observation, state, episode_start, deterministic)
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.policy.actor.train(mode)
+
+    def save(self, path: str | pathlib.Path) -> None:
+        """Save the policy this view reads (every component's networks), to be loaded by ``TargetActor.load``."""
+        data = self.policy._get_constructor_parameters()
+        th.save({"policy_class": type(self.policy), "data": data, "state_dict": self.policy.state_dict()}, path)
+
+    @classmethod
+    def load(cls, path: str | pathlib.Path, device: th.device | str = "auto") -> "TargetActor":
+        """The ``pi_o`` of a policy saved by ``TargetActor.save``."""
+        device = get_device(device)
+        saved = th.load(path, map_location=device, weights_only=False)
+        policy = saved["policy_class"](**saved["data"])
+        policy.load_state_dict(saved["state_dict"])
+        return cls(policy.to(device))
 
 
 class CnnPolicy(MRFPolicy):
