@@ -19,9 +19,11 @@ def evaluate_components(model: BaseAlgorithm, eval_env: GymEnv, n_eval_episodes:
     """
     Every component's policy, deterministic, on ``eval_env`` (whose reward is ``r_o``): mean return by name.
 
-    Where the model learns under ``VecNormalize`` and ``eval_env`` is not one, its observations are normalised with
-    the training statistics, as the policies read them (its rewards stay raw).
+    A gym env is put under a ``Monitor`` first, as SB3's ``EvalCallback`` wants it, so that the returns are the
+    episodes' own. Where the model learns under ``VecNormalize`` and ``eval_env`` is not one, its observations are
+    normalised with the training statistics, as the policies read them (its rewards stay raw).
     """
+    eval_env = monitored(eval_env)
     training_normalization = model.get_vec_normalize_env()
     if training_normalization is not None and not isinstance(eval_env, VecNormalize):
         eval_env = normalized_like(training_normalization, eval_env)

@@ -127,3 +127,19 @@ def test_action_noise_on_discrete_actions_is_refused_not_ignored():
         "action_noise perturbs Box actions, and this env's actions are Discrete: remove it. Discrete policies "
         "explore through their entropy (ent_coef, target_entropy)."
     )
+
+
+def test_the_report_on_a_bare_gym_env_evaluates_without_sb3s_monitor_warning():
+    import warnings
+
+    from sb3_mrf import ShapingRewardWrapper
+
+    def upright(obs: Any, action: Any, next_obs: Any, info: Any) -> float:
+        return float(next_obs[0])
+
+    model = MRF("MlpPolicy", ShapingRewardWrapper(gym.make("Pendulum-v1"), {"upright": upright}), learning_starts=10)
+    model.learn(20)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the README's quick start call, with a plain gym.make env
+        report = model.shaping_report(eval_env=gym.make("Pendulum-v1"), n_eval_episodes=1)
+    assert np.isfinite(report.target_return)
