@@ -460,7 +460,7 @@ def test_verdicts_are_counted_per_term_over_the_seeds_reports():
 
 def test_the_report_table_judges_recorded_columns_by_the_current_rule():
     record = _mrf_record(0)
-    columns = {"preferred": 0.0, "guide_share": 0.0, "similarity": -0.12, "acting_lead_t": -3.4, "evaluated_pulls": 0.0}
+    columns = {"preferred": 0.0, "guide_share": 0.0, "similarity": -0.12, "acting_lead_t": -3.4}
     record.diagnostics |= {f"report_{name}": np.array([value, value]) for name, value in columns.items()}
     record.diagnostics["report_return_on_r_o"] = np.array([93.3, -6.0])  # approach and away on Mountain Car
     record.diagnostics["report_verdict"] = np.array(["unused", "unused"])  # the rule before the return clause

@@ -194,7 +194,8 @@ def test_discrete_auxiliary_policy_loss_is_sac_per_auxiliary_and_leaves_pi_o_out
     loss = model._auxiliary_policy_loss(soft_values)
 
     with th.no_grad():
-        log_probs, q_values = model.policy.actor(features.actor), model.critic(features.critic).min(dim=1).values  # [C, B, n]
+        log_probs = model.policy.actor(features.actor)  # [C, B, n]
+        q_values = model.critic(features.critic).min(dim=1).values  # [C, B, n]
     # E_s E_{a ~ pi_i}[alpha_i log pi_i(a|s) - min_k Q_i(s, a)], exact over a, for the auxiliaries only
     expected = sum(
         (log_probs[i].exp() * (ent_coef[i] * log_probs[i] - q_values[i])).sum(dim=-1).mean()

@@ -86,7 +86,8 @@ def test_deterministic_predict_is_the_greedy_action_in_the_action_space(random_w
     assert actions.shape == (len(observations),)
     assert all(random_walk_model.action_space.contains(int(action)) for action in actions)
     with th.no_grad():
-        log_probs = random_walk_model.policy.actor(random_walk_model.policy.actor_features(th.as_tensor(observations)))[-1]
+        features = random_walk_model.policy.actor_features(th.as_tensor(observations))
+        log_probs = random_walk_model.policy.actor(features)[-1]
     np.testing.assert_array_equal(actions, log_probs.argmax(dim=-1).numpy())
 
 

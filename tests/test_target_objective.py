@@ -36,7 +36,8 @@ def pi_o_gradients_of_one_update(model: MRF) -> list[th.Tensor]:
     np.random.seed(0)  # the replay buffer's draw
     th.manual_seed(0)  # the policies' samples
     model.train(gradient_steps=1, batch_size=32)
-    return [parameter.grad[-1].clone() for parameter in model.policy.actor.parameters()]  # components on the leading axis
+    # components on the leading axis
+    return [parameter.grad[-1].clone() for parameter in model.policy.actor.parameters()]
 
 
 def lambda_parameters(model: MRF) -> list[th.Tensor]:

@@ -182,7 +182,6 @@ def report_rows(runs: dict[RunKey, RunRecord]) -> list[dict[str, Any]]:
                     return_on_r_o=row["return_on_r_o"],
                     target_return=target_return,
                     acting_lead_t=row["acting_lead_t"],
-                    evaluated_pulls=row["evaluated_pulls"],
                 )
             rows.append(
                 {"env": env_id, "method": method, "seed": seed, "term": str(term), **row}
