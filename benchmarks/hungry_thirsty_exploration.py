@@ -1,6 +1,6 @@
 """Exploration on HungryThirsty-v0: which learner finds a meal within a budget, on one reward?
 
-A reference point for the benchmark's methods, which never ate in 200k steps (docs/results.md, Sec. 4.2).
+A reference point for the benchmark's methods, which never ate in 200k steps (docs/experiments.md, Sec. 4.2).
 Every learner here trains on ``r_o`` plus at most one of the env's shaping terms, and the script prints for
 each seed the number of meals, the step of the first one and the meals per 200-step episode over the last
 tenth of training. Learners:

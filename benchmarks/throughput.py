@@ -165,8 +165,8 @@ def main() -> None:
         "--transfer",
         action="store_true",
         help=(
-            "also time n = 3 with the guide, with the guide and SAC's objective for pi_o, and with the best-policy "
-            "bootstrap (the schedule costs no gradient step)"
+            "also time n = 3 with the guide under Eq. 8, and MRF's default (the guide and SAC's objective for pi_o; "
+            "the schedule costs no gradient step)"
         ),
     )
     parser.add_argument(

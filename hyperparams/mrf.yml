@@ -34,7 +34,7 @@ RandomWalk-v0:
   # target_entropy 0.15 nats (auto is 0.5 log 2 = 0.35): the best policy here is deterministic, and with auto SAC's
   # temperature overshoots (alpha 5-10 at 2.5k steps) until wandering is worth more than the goal. In the harness,
   # seeds 0-9, 0.15 reached the goal on 10/10 and left away below 0.1 on 7/10 at both 5k and 10k steps; auto gave
-  # 9/10 and 10/10 at 5k, 6/10 and 6/10 at 10k (docs/results.md)
+  # 9/10 and 10/10 at 5k, 6/10 and 6/10 at 10k (docs/experiments.md, "The results page at e3d1702")
   target_entropy: 0.15
   policy_kwargs: "dict(net_arch=[64, 64])"
 
@@ -51,7 +51,7 @@ HungryThirsty-v0:
   # that walks to the food and eats, and no term's policy does both before a meal. With auxiliaries acting to the
   # end of the episode (MRF's default) the first meal came after 154-180k steps on 2 of 3 seeds and never on the
   # third; with these segments it came within 5.6-16.6k steps on 5/5 seeds, and pi_o ate from 40-60k on
-  # (docs/results.md)
+  # (docs/experiments.md, "The results page at e3d1702")
   transfer: {segment_length: 20, auxiliary_segment_length: 20}
   callback: sb3_mrf.LambdaLoggerCallback
   learning_rate: !!float 3e-4
@@ -69,9 +69,9 @@ HungryThirsty-v0:
 # r1 and r3). From the zoo's SAC MountainCarContinuous-v0 (gamma 0.9999, batched updates, fixed ent_coef 0.1), less
 # gSDE. Neither term's own policy swings up by itself, so it explores with the OU noise of the zoo's TD3/DDPG entries
 # for this task (sigma 0.5). A third term, count-based novelty on a (position, velocity) grid of 18 x 14 cells:
-# neither paper term rewards the swing, and the goal waited on the exploration noise. With MRF's default (the
-# recommended set), 10 seeds at 20k steps: pi_o solved 10/10, and the report called away adverse on 10/10
-# (docs/results.md). On -v0, whose away was r2: 10/10 with the novelty term, 8/10 without.
+# neither paper term rewards the swing, and the goal waited on the exploration noise. With the old default (with
+# the evaluated guide, since deleted), 10 seeds at 20k steps: pi_o solved 10/10, and the report called away adverse on 10/10
+# (docs/experiments.md, "The results page at e3d1702"). On -v0, whose away was r2: 10/10 with the novelty term, 8/10 without.
 # Advantage fusion: on -v0 the raw-Q fusion's lambda sat on the always-positive away where the car climbs (in the
 # paper's form, benchmark, 20k steps: pi_o solved 7/10 seeds with it, 2/10 with fusion 'q', on the paper's two
 # terms, with kl_coef 100; the paper's methods in the benchmark leave the novelty term out).
@@ -99,7 +99,7 @@ MountainCarContinuousShaped-v1:
 # only term (sb3_mrf.wrappers.SummedShapingTerm): its auxiliary is SAC on gymnasium's dense reward, and pi_o learns
 # the sparse r_o beside it. The four terms as four auxiliaries never landed in 50k steps, at [64, 64] or [256, 256],
 # since no single term's policy lands; the sum did, and over 10 seeds at [64, 64] ended at -123.3 against summed
-# shaping's -130.1 and SAC on r_o's -145.3, with a lower AUC (docs/results.md, "Lunar Lander at 50k steps"). The
+# shaping's -130.1 and SAC on r_o's -145.3, with a lower AUC (docs/experiments.md, "Lunar Lander at 50k steps"). The
 # zoo's SAC LunarLanderContinuous-v3 otherwise, with [64, 64] nets: the sum landed there as often as at SAC's
 # [256, 256] (3 of 5 seeds each), at about half the cost. The paper's methods of the benchmark keep the four terms.
 # Measured with the evaluated guide, retired since (it played uncounted evaluation episodes): the confirmation
@@ -123,8 +123,8 @@ LunarLanderContinuousSparse-v3:
 # Sec. 4.3 Hopper, r_o unchanged, its reward terms (forward, healthy, ctrl) as 3 components.
 # The zoo's SAC Hopper defaults (learning_starts 10k, [256, 256]), with the paper's EDAC option:
 # 5 critics per component and EDAC's diversity term (An et al. 2021), against out-of-distribution actions.
-# With MRF's default at 10k steps, 3 seeds: final IQM 301.0 with the ensemble, 255.1 with SAC's 2 critics (below SAC
-# on r_o, 281.0), at about 2.9x the 2-critic run's wall time (docs/results.md, "What Hopper's ensemble buys").
+# With the old default (with the evaluated guide) at 10k steps, 3 seeds: final IQM 301.0 with the ensemble, 255.1 with SAC's 2 critics (below SAC
+# on r_o, 281.0), at about 2.9x the 2-critic run's wall time (docs/experiments.md, "What Hopper's ensemble buys").
 HopperShaped-v5:
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
@@ -148,9 +148,10 @@ Pendulum-v1:
   policy_kwargs: "dict(net_arch=[64, 64])"
 
 # Shaping: speed (the swing's energy: its own policy reaches the goal) and approach (the distance trap).
-# As MountainCarContinuousShaped-v1 above, 2e4 steps. With MRF's default, 10 seeds: 90 or more on 10/10. In the
-# paper's form (transfer: 'paper') pi_o did not follow the speed policy, which scored 93-98 while pi_o stayed at 0,
-# unless kl_coef was 100 (docs/mrf.md).
+# As MountainCarContinuousShaped-v1 above, 2e4 steps. With the old default (with the evaluated guide), 10 seeds: 90
+# or more on 10/10; with this default (without it) 9/10 (docs/results.md). In the paper's form (transfer: 'paper')
+# pi_o did not follow the speed policy, which scored 93-98 while pi_o stayed at 0, unless kl_coef was 100
+# (docs/mrf.md).
 MountainCarContinuous-v0:
   env_wrapper: sb3_mrf.shaping_sets.MountainCarContinuousShaping
   n_timesteps: !!float 2e4

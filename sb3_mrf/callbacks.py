@@ -32,8 +32,8 @@ class LambdaLoggerCallback(BaseCallback):
       ``rollout/ep_shaping/<aux>``: the return of f_i alone (the r_o return is SB3's ``rollout/ep_rew_mean``)
     - with ``eval_env``: ``eval/mean_reward/<component>``, every policy's own deterministic return on the
       eval env's reward r_o, so that a gap between the best auxiliary policy and the distilled pi_o shows
-    - ``train/guided_fraction`` and ``train/guide_share/<aux>`` (``transfer="guided"``), and
-      ``rollout/acting_share/<component>`` (``behaviour="scheduled"``, logged by MRF itself)
+    - ``train/guided_fraction`` and ``train/guide_share/<aux>`` (where ``TransferConfig.guide_coef > 0``), and
+      ``rollout/acting_share/<component>`` (under ``TransferConfig(behaviour="scheduled")``, logged by MRF itself)
 
     At the end of training it prints the shaping report (``MRF.shaping_report``), evaluating every policy once
     more on ``eval_env`` or, without one, on a fresh copy of the training env's registered env.

@@ -216,9 +216,9 @@ class CountNoveltyShaping(ShapingRewardWrapper):
     """
     Append a count-based novelty term, ``novelty = beta / sqrt(N(s'))`` (``StateVisitCounts``), to any env.
 
-    MRF's answer to exploration: its auxiliary policy seeks unfamiliar states, and with
-    ``behaviour="scheduled"`` it explores for ``pi_o`` while ``pi_o`` still learns ``r_o`` alone. The term is
-    non-stationary (it fades as states are visited), so no fixed policy is optimal for it.
+    MRF's answer to exploration: its auxiliary policy seeks unfamiliar states, and with scheduled behaviour
+    (``TransferConfig(behaviour="scheduled")``) it explores for ``pi_o`` while ``pi_o`` still learns ``r_o`` alone. The
+    term is non-stationary (it fades as states are visited), so no fixed policy is optimal for it.
 
     :param env: the environment to wrap (with hashable observations, or Box ones and ``bin_size``)
     :param beta: the bonus of a state never seen before

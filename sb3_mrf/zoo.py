@@ -139,7 +139,7 @@ def register() -> None:
 
 def sample_mrf_params(trial: Any, n_actions: int, n_envs: int, additional_args: dict) -> dict[str, Any]:
     """
-    Optuna sampler for MRF: SAC's knobs plus those of MRF's default, the recommended set (``transfer="guided"``).
+    Optuna sampler for MRF: SAC's knobs plus those of MRF's default (``transfer="guided"``).
     The paper form's ``reg_coef``, ``kl_coef`` and ``fusion`` are not searched: under the default they
     feed the lambda diagnostics and the shaping report, not ``pi_o``.
 

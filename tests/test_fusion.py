@@ -325,27 +325,16 @@ def test_disagreement_mask_marks_exactly_the_opposed_components():
     th.testing.assert_close(weight_grad, mask * weights.detach())  # d/dw of mean_B(w^2) = 2 w / B, B = 2
 
 
-def test_the_absolute_penalty_pulls_a_masked_weight_as_hard_near_zero_as_far_from_it():
-    mask = th.tensor([[1.0, 1.0, 0.0]])  # [m, B]: the third sample agrees with Q_o
-    weights = th.tensor([[4.0, -0.01, 2.0]], requires_grad=True)
-    penalty = similarity_penalty(weights, mask, norm="absolute")
-    assert penalty.item() == pytest.approx((4.0 + 0.01) / 3)
-    (weight_grad,) = th.autograd.grad(penalty, weights)
-    # sign(w) / B on the masked weights, whatever their size; the squared penalty's 2 w / B fades near 0.
-    th.testing.assert_close(weight_grad, th.tensor([[1.0, -1.0, 0.0]]) / 3)
-
-
 @given(
     weights=arrays(np.float64, (2, 3, 4), elements=z_floats),
     probabilities=arrays(np.float64, (3, 4), elements=st.floats(0.01, 1.0)),
     mask=arrays(np.float64, (2, 3), elements=st.sampled_from([0.0, 1.0])),
 )
-def test_both_penalties_weight_every_action_by_pi_o(weights, probabilities, mask):
+def test_the_discrete_penalty_weights_every_action_by_pi_o(weights, probabilities, mask):
     pi_o = probabilities / probabilities.sum(axis=-1, keepdims=True)
-    for norm, size in (("squared", weights**2), ("absolute", np.abs(weights))):
-        expected = (mask * (pi_o * size).sum(axis=-1)).sum(axis=0).mean()
-        penalty = similarity_penalty(th.tensor(weights), th.tensor(mask), action_weights=th.tensor(pi_o), norm=norm)
-        assert penalty.item() == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    expected = (mask * (pi_o * weights**2).sum(axis=-1)).sum(axis=0).mean()
+    penalty = similarity_penalty(th.tensor(weights), th.tensor(mask), action_weights=th.tensor(pi_o))
+    assert penalty.item() == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 
 def test_disagreement_mask_is_a_constant():

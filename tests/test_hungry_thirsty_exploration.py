@@ -1,4 +1,4 @@
-"""benchmarks/hungry_thirsty_exploration.py: the check behind the Hungry-Thirsty reading of docs/results.md."""
+"""benchmarks/hungry_thirsty_exploration.py: the check behind the Hungry-Thirsty reading of docs/experiments.md."""
 
 import importlib.util
 from pathlib import Path
@@ -16,7 +16,7 @@ _spec.loader.exec_module(exploration)
 
 
 def test_optimistic_table_with_singh_reward_finds_a_meal_and_a_pessimistic_one_does_not():
-    # Seed 1 first eats at step 14685 (docs/results.md); 20k steps leave room for it and for later meals.
+    # Seed 1 first eats at step 14685 (docs/experiments.md); 20k steps leave room for it and for later meals.
     meals, first_meal, _ = exploration.q_learning("singh_optimal", seed=1, n_steps=20_000, q_init=0.0)
     assert meals > 0 and first_meal is not None
     assert exploration.q_learning("singh_optimal", seed=1, n_steps=20_000, q_init=-10.0)[:2] == (0, None)

@@ -572,7 +572,7 @@ class MRF(OffPolicyAlgorithm):
     def _sample_action(
         self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
     ) -> tuple[np.ndarray, np.ndarray]:
-        """SB3's exploration, with the scheduled component acting in each sub-env under ``behaviour="scheduled"``."""
+        """SB3's exploration, with the scheduled component acting in each sub-env under scheduled behaviour."""
         schedule = self.behaviour_schedule
         if schedule is None or self.num_timesteps < learning_starts:
             return super()._sample_action(learning_starts, action_noise, n_envs)

@@ -40,11 +40,12 @@ class ShapingTermReport:
     :param name: the shaping term (or ``"original"``, the extra ``f = 0`` learner)
     :param return_on_r_o: its own policy's deterministic return on ``r_o`` (NaN when not evaluated)
     :param preferred: share of recent replay states where ``Q_o`` prefers its action to ``pi_o``'s
-    :param acting_share: its share of the acting steps (0 unless ``behaviour="scheduled"``)
+    :param acting_share: its share of the acting steps (0 unless ``TransferConfig(behaviour="scheduled")``)
     :param acting_lead: the mean advantage on ``r_o`` of its acting segments minus that of ``pi_o``'s, in ``r_o``'s
         units (as ``Q_o`` learns it: normalised under ``VecNormalize``; NaN unless scheduled, or under 2 segments)
     :param acting_lead_t: Welch's t statistic of ``acting_lead``
-    :param guide_share: its share of the guided states in the last ``train`` call (0 unless ``transfer="guided"``)
+    :param guide_share: its share of the guided states in the last ``train`` call (0 where
+        ``TransferConfig.guide_coef`` is 0)
     :param mean_lambda: its mean confidence ``lambda_i`` in the last ``train`` call
     :param similarity: the mean cosine of ``dQ_i/da`` and ``dQ_o/da`` in the last ``train`` call
     :param verdict: ``"helpful"``, ``"unused"`` or ``"adverse"`` (thresholds above, and in docs/mrf.md)
