@@ -282,7 +282,7 @@ def test_discrete_distillation_bound_by_hand_divides_every_q_i_by_alpha_o(kl_coe
     ent_coef = set_temperatures(model, [0.5, 1.0, 2.0, 0.3])
     features = model.policy.features(hand_built_batch(model).observations)
     log_probs = model.policy.actor(features.actor)  # [C, B, n]
-    bound, _, diagnostics = model._distillation_terms(features, CategoricalOutputs(log_probs), ent_coef)
+    bound, _, diagnostics = model.distillation.terms(features, CategoricalOutputs(log_probs), ent_coef)
 
     with th.no_grad():
         log_pi = model.policy.actor(features.actor).double().numpy()  # [C, B, n]
@@ -316,7 +316,7 @@ def test_box_distillation_bound_with_one_auxiliary_is_sacs_objective_on_q_o_at_a
     ent_coef = set_temperatures(model, [0.4, 1.5])
     features = model.policy.features(hand_built_batch(model).observations)
     _, _, outputs = model._soft_state_values(features, model.critic, ent_coef)
-    bound, _, diagnostics = model._distillation_terms(features, outputs, ent_coef)
+    bound, _, diagnostics = model.distillation.terms(features, outputs, ent_coef)
 
     with th.no_grad():
         mean, log_std = model.policy.actor(features.actor)  # [C, B, A]
@@ -344,7 +344,7 @@ def test_lambda_weights_are_the_lambda_the_distillation_loss_uses(make_env, fusi
         ent_coef = model._ent_coefs()
         _, _, outputs = model._soft_state_values(features, model.critic, ent_coef)
         # The loss moves the advantage scale before it fuses; lambda_weights reads the scale it left
-        _, _, diagnostics = model._distillation_terms(features, outputs, ent_coef)
+        _, _, diagnostics = model.distillation.terms(features, outputs, ent_coef)
         np.testing.assert_allclose(model.lambda_weights(observation.numpy())[0], diagnostics["lambda"], rtol=1e-5)
 
 

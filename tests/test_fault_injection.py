@@ -51,7 +51,7 @@ def fusion_on_buffer(model: MRF, size: int = 64) -> tuple[th.Tensor, th.Tensor, 
         features = model.policy.features(data.observations)
         mode = th.tanh(model.policy.actor(features.actor)[0][-1])
         values = model.critic.min_q(features.critic, mode)  # [C, B]
-        fusion = model._fuse(features.critic, mode, values, None)
+        fusion = model.distillation.fuse(features.critic, mode, values, None)
     return fusion.confidences, fusion.scaled_values, values[-1]
 
 

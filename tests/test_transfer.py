@@ -197,7 +197,7 @@ def test_guided_loss_is_the_paper_loss_where_no_guide_is_preferred(env_id):
         model.transfer = transfer
         th.manual_seed(0)
         _, _, outputs = model._soft_state_values(features, model.critic, ent_coef)
-        bound, regulariser, diagnostics = model._distillation_terms(features, outputs, ent_coef)
+        bound, regulariser, diagnostics = model.distillation.terms(features, outputs, ent_coef)
         return bound, regulariser, model._guidance(features, outputs, diagnostics), diagnostics
 
     guided_bound, guided_reg, guided_pull, diagnostics = losses(TransferConfig.paper(guide_coef=10.0))

@@ -1,11 +1,9 @@
 import io
-import json
 import math
 import pathlib
 import random
-import zipfile
 from collections import defaultdict
-from typing import Any, ClassVar, NamedTuple, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
@@ -15,7 +13,6 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.save_util import open_path
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import get_parameters_by_name, polyak_update
 from stable_baselines3.common.vec_env import VecEnv
@@ -28,16 +25,15 @@ from sb3_mrf.buffers import (
     ShapingInfoError,
 )
 from sb3_mrf.evaluation import evaluate_components
-from sb3_mrf.mrf.fusion import (
-    Fusion,
-    diagonal_gaussian_kl,
-    disagreement_mask,
-    distillation_bound,
-    fuse,
-    gradient_cosine_similarity,
-    mean_over_unguarded_states,
-    similarity_penalty,
+from sb3_mrf.mrf.checks import (
+    DEFAULT_NON_FINITE_FIX,
+    NON_FINITE_FIXES,
+    NonFiniteTrainingError,
+    check_observation_space,
+    check_saved_by_mrf,
+    read_shaping_names,
 )
+from sb3_mrf.mrf.distillation import FUSIONS, CategoricalOutputs, Distillation, GaussianOutputs, PolicyOutputs
 from sb3_mrf.mrf.policies import (
     CnnPolicy,
     ComponentCritics,
@@ -48,42 +44,20 @@ from sb3_mrf.mrf.policies import (
     MultiInputPolicy,
     TargetActor,
     sample_squashed_gaussian,
-    squashed_gaussian_log_prob,
 )
 from sb3_mrf.mrf.report import ShapingReport, shaping_report
 from sb3_mrf.mrf.transfer import (
     BehaviourSchedule,
-    Guidance,
     TransferConfig,
     critic_guidance,
+    guidance_diagnostics,
     guided_distillation_loss,
     transfer_from_saved_options,
 )
-from sb3_mrf.wrappers import SHAPING_NAMES_ATTR
 
 SelfMRF = TypeVar("SelfMRF", bound="MRF")
 
 
-class GaussianOutputs(NamedTuple):
-    """Box: every component's pre-tanh mean and log std ``[C, B, A]``, and ``pi_o``'s reparameterised sample."""
-
-    mean: th.Tensor
-    log_std: th.Tensor
-    target_action: th.Tensor  # [B, A]
-    target_pre_tanh: th.Tensor  # [B, A]
-
-
-class CategoricalOutputs(NamedTuple):
-    """Discrete: every component's action log-probabilities ``[C, B, n_actions]``."""
-
-    log_probs: th.Tensor
-
-
-PolicyOutputs = GaussianOutputs | CategoricalOutputs
-
-FUSIONS = ("q", "advantage")
-# Advantage fusion: each component's scale is a running mean of |A_c| with this update rate.
-ADVANTAGE_SCALE_RATE = 0.01
 # Discrete target entropy: this fraction of the uniform policy's log |A|. Christodoulou (2019) used 0.98,
 # which keeps policies near uniform; a lower target lets them commit (see docs/mrf.md).
 DISCRETE_TARGET_ENTROPY_FRACTION = 0.5
@@ -91,97 +65,6 @@ DISCRETE_TARGET_ENTROPY_FRACTION = 0.5
 SAC_ACTOR_OPTIONS = frozenset({"use_sde", "log_std_init", "use_expln", "clip_mean", "full_std"})
 ORIGINAL_AUXILIARY_NAME = "original"
 TARGET_NAME = "target"
-# What to try when a quantity turns NaN or infinite (docs/mrf.md, "No silent failure").
-_SCALE_FIX = "scale the shaping term down, or normalise the rewards with VecNormalize(norm_reward=True)"
-_RATE_FIX = "lower learning_rate"
-NON_FINITE_FIXES = {
-    "reward r_o + f_c": _SCALE_FIX,
-    "temperature alpha_c": f"{_RATE_FIX}, or set a fixed ent_coef",
-    "critic value Q_c(s, a)": f"{_SCALE_FIX}, or {_RATE_FIX}",
-    "target critic value": f"{_SCALE_FIX}, or {_RATE_FIX}",
-    "policy output": _RATE_FIX,
-    "advantage scale": f"{_SCALE_FIX}, or {_RATE_FIX}",
-    "lambda": f"{_RATE_FIX} (the lambda calculator's), or {_SCALE_FIX}",
-}
-
-
-class NonFiniteTrainingError(RuntimeError):
-    """A loss of ``MRF.train`` is NaN or infinite; the message names the component, the quantity and the step."""
-
-
-def read_shaping_names(env: VecEnv) -> tuple[str, ...]:
-    """
-    The shaping reward names every sub-env declares in ``shaping_names``.
-
-    :raises ShapingInfoError: if an env declares none, or the sub-envs disagree
-    """
-    try:
-        per_env = [tuple(names) for names in env.get_attr(SHAPING_NAMES_ATTR)]
-    except AttributeError as error:
-        raise ShapingInfoError(
-            f"The environment declares no '{SHAPING_NAMES_ATTR}' attribute. MRF reads the names of the shaping "
-            "rewards from that attribute of the env, not from info: an env whose step writes "
-            "info['shaping_rewards'] names them itself, e.g. self.shaping_names = ('a', 'b') in its __init__. "
-            "Otherwise wrap the env with sb3_mrf.ShapingRewardWrapper(env, {name: fn, ...}), or with "
-            "ShapingRewardWrapper(env, {}) to ask for plain SAC (n = 0)."
-        ) from error
-    if any(names != per_env[0] for names in per_env):
-        raise ShapingInfoError(
-            f"The sub-envs name their shaping rewards differently: {per_env}. Every sub-env must emit the same "
-            "components in the same order."
-        )
-    return per_env[0]
-
-
-def check_observation_space(observation_space: spaces.Space | None) -> None:
-    """Reject Tuple observations, which SB3's extractors do not read, naming the fix."""
-    if isinstance(observation_space, spaces.Tuple):
-        raise ValueError(
-            "MRF supports Box (images included), Discrete, MultiDiscrete, MultiBinary and Dict observations, got "
-            "Tuple. Make it a Dict (MultiInputPolicy), or flatten it with gymnasium.wrappers.FlattenObservation."
-        )
-
-
-def check_saved_by_mrf(path: str | pathlib.Path | io.BufferedIOBase) -> None:
-    """
-    Refuse a model file that another algorithm saved, naming it, before SB3's load fails on what MRF lacks.
-
-    :raises ValueError: if the file's policy class comes from another package's algorithm (SAC, TQC, ...)
-    """
-    file = open_path(path, "r", verbose=0, suffix="zip")
-    start = file.tell()
-    try:
-        with zipfile.ZipFile(file) as archive:
-            policy_module = json.loads(archive.read("data")).get("policy_class", {}).get("__module__", "")
-    except (zipfile.BadZipFile, KeyError, ValueError, AttributeError):
-        return  # not a readable SB3 file: SB3's own load says what is wrong
-    finally:
-        if file is path:
-            file.seek(start)  # the caller's stream, for SB3's load to read again
-        else:
-            file.close()
-    if policy_module and not policy_module.startswith("sb3_mrf."):
-        algorithm = policy_module.split(".")[-2].upper() if "." in policy_module else policy_module
-        raise ValueError(
-            f"This file holds a {algorithm} model (its policy class is from {policy_module}), not an MRF one: load it "
-            f"with {algorithm}'s own load. MRF cannot start from another algorithm's weights, since it trains one "
-            "actor and critic per shaping term: train MRF('MlpPolicy', env) instead (with no shaping term, it is SAC)."
-        )
-
-
-def guidance_diagnostics(guidance: Guidance, n_auxiliary: int) -> dict[str, th.Tensor]:
-    """
-    What the guide did over a batch: ``guided_fraction``, the share of states pulled towards a guide;
-    ``guide_share`` ``[m]``, each auxiliary's share of those; ``preferred`` ``[m]``, the share of states where
-    ``Q_o`` prefers each auxiliary's action to ``pi_o``'s.
-    """
-    guided = (guidance.weight > 0).to(guidance.weight.dtype)  # [B]
-    guided_per_aux = th.zeros(n_auxiliary, device=guided.device).index_add_(0, guidance.guide, guided)  # [m]
-    return {
-        "guided_fraction": guided.mean(),
-        "guide_share": guided_per_aux / guided.sum().clamp(min=1.0),
-        "preferred": guidance.preferred.mean(dim=1),
-    }
 
 
 class MRF(OffPolicyAlgorithm):
@@ -524,6 +407,7 @@ class MRF(OffPolicyAlgorithm):
         return super().load(path, *args, **kwargs)
 
     def _create_aliases(self) -> None:
+        self.distillation = Distillation(self.policy, self.fusion, self.kl_coef)
         self.actor = self.policy.target_actor
         self.critic = self.policy.critic
         self.critic_target = self.policy.critic_target
@@ -731,118 +615,6 @@ class MRF(OffPolicyAlgorithm):
         sac_components = slice(0, self.policy.n_components if pi_o_is_sac else self.n_auxiliary)
         return -soft_values[sac_components].mean(dim=1).sum()
 
-    def _gaussian_baseline(self, features: th.Tensor, target_mean: th.Tensor, target_log_std: th.Tensor) -> th.Tensor:
-        """
-        Box ``b_c(s)``: a few-point estimate of ``E_{a ~ pi_o} Q_c(s, a)``, ``[C, B]``, detached (docs/mrf.md,
-        "A known weakness").
-
-        The points are the unscented transform's ``2 dim(A)`` sigma points ``mu +- sqrt(dim(A)) std e_d``
-        before the tanh: deterministic (so ``lambda_weights`` is repeatable) and exact for a ``Q`` quadratic
-        in the pre-tanh action.
-        """
-        batch_size, action_dim = target_mean.shape
-        with th.no_grad():
-            directions = th.eye(action_dim, device=target_mean.device)
-            offsets = math.sqrt(action_dim) * th.cat([directions, -directions])  # [2A, A]
-            points = th.tanh(target_mean + th.exp(target_log_std) * offsets.unsqueeze(1))  # [2A, B, A]
-            n_points = points.shape[0]
-            q_values = self.critic.min_q(features.repeat(n_points, 1), points.reshape(-1, action_dim))  # [C, 2A*B]
-        return q_values.view(-1, n_points, batch_size).mean(dim=1)
-
-    def _update_advantage_scale(self, advantages: th.Tensor) -> None:
-        """Move each component's running scale towards this batch's mean ``|A_c|`` (``advantages``: ``[C, ...]``)."""
-        batch_scale = advantages.detach().abs().flatten(1).mean(dim=1).clamp(min=1e-6)  # [C]
-        scale = self.policy.advantage_scale
-        moved = scale + ADVANTAGE_SCALE_RATE * (batch_scale - scale)
-        scale.copy_(th.where(th.isnan(scale), batch_scale, moved))
-
-    def _fuse(
-        self, features: th.Tensor, actions: th.Tensor | None, q_values: th.Tensor, baseline: th.Tensor | None
-    ) -> Fusion:
-        """Eq. 1-4 at ``(s, a)``: ``z = phi(s, a)``, then ``w``, lambda and ``q`` (of Q or advantage values)."""
-        if self.lambda_net is not None:
-            free_weights = self.lambda_net(features, actions)  # [m - 1, *S]
-        else:
-            free_weights = q_values.new_zeros(0, *q_values.shape[1:])
-        # NaN marks a scale never measured (before the first gradient step); a scale that a bad batch made
-        # non-finite is stopped by `_check_finite` in `train`, never replaced here.
-        scale = self.policy.advantage_scale
-        scale = th.where(th.isnan(scale), th.ones_like(scale), scale)
-        return fuse(q_values, free_weights, baseline, scale if baseline is not None else None)
-
-    def _fusion_at_mode(
-        self,
-        features: th.Tensor,
-        outputs: PolicyOutputs,
-        q_values: th.Tensor | None = None,
-        scale_update_values: th.Tensor | None = None,
-    ) -> tuple[Fusion, th.Tensor, th.Tensor | None]:
-        """
-        Eq. 1-4 at ``pi_o``'s mode ``a_bar``, and lambda there, the confidences of Eq. 8's KL term: the one
-        computation of lambda that the losses and ``lambda_weights`` share.
-
-        Box: at ``a_bar = tanh(mu_o)``, detached. Discrete: at every action, and lambda at the mode is lambda
-        weighted by ``pi_o(a|s)``, detached like ``a_bar``. With ``fusion="advantage"`` the baseline ``b_c(s)``
-        estimates ``E_{a ~ pi_o} Q_c(s, a)`` (Box: ``_gaussian_baseline``; Discrete: exact).
-
-        :param q_values: ``min_k Q_c`` at the fused actions, when already computed: Box ``[C, B]`` at ``a_bar``,
-            Discrete ``[C, B, n_actions]``
-        :param scale_update_values: training only: values whose advantages move the running advantage scale
-            before the fusion (Box: at ``pi_o``'s sample ``[C, B]``; Discrete: ``q_values``)
-        :return: the fusion (Box ``[m, B]``; Discrete ``[m, B, n_actions]``), lambda at the mode ``[m, B]`` and
-            the baseline (None under ``fusion="q"``)
-        """
-        if isinstance(outputs, CategoricalOutputs):
-            mode, mode_weights = None, outputs.log_probs[-1].detach().exp()  # pi_o(a|s) [B, n]
-            q_values = self.critic.min_q(features) if q_values is None else q_values  # [C, B, n]
-        else:
-            mode, mode_weights = th.tanh(outputs.mean[-1]).detach(), None  # a_bar [B, A]
-            q_values = self.critic.min_q(features, mode) if q_values is None else q_values  # [C, B]
-        baseline = None
-        if self.fusion == "advantage" and mode_weights is not None:
-            baseline = (mode_weights * q_values).sum(dim=-1, keepdim=True)  # [C, B, 1]
-        elif self.fusion == "advantage":
-            baseline = self._gaussian_baseline(features, outputs.mean[-1], outputs.log_std[-1])  # [C, B]
-        if baseline is not None and scale_update_values is not None:
-            self._update_advantage_scale(scale_update_values - baseline)
-        fusion = self._fuse(features, mode, q_values, baseline)
-        if mode_weights is None:
-            return fusion, fusion.confidences, baseline
-        return fusion, (mode_weights * fusion.confidences).sum(dim=-1), baseline
-
-    def _values_and_action_gradients(self, features: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        """``min_k Q_c(s, a)`` ``[C, B]`` and its action gradient per component ``[C, B, A]``, both detached."""
-        per_component = actions.detach().expand(self.policy.n_components, *actions.shape).clone().requires_grad_(True)
-        with th.enable_grad():
-            q_values = self.critic.min_q(features, per_component)  # [C, B]
-            grads = th.autograd.grad(q_values.sum(), per_component)[0]  # [C, B, A]
-        return q_values.detach(), grads
-
-    def _distillation_temperatures(self, ent_coef: th.Tensor) -> th.Tensor:
-        """
-        The ``alpha`` dividing each ``q_i`` in Eq. 8: the target's own temperature ``alpha_o`` for every ``i``.
-
-        A deviation from the paper's ``alpha_i`` (docs/mrf.md, "Deviations"): Eq. 2 bounds
-        ``KL(pi_o || exp(Q_o / alpha) / Z)`` with one ``alpha``, and only with ``alpha_o`` there does ``pi_o``'s
-        entropy answer to ``alpha_o``. With ``alpha_i``, Eq. 9's rule for ``alpha_o`` has no feedback: it grew
-        without bound (0.2 to 1e3 within 8k steps on Pendulum-v1), and the target critic's bootstrap with it.
-
-        :return: ``[m]``
-        """
-        return ent_coef[-1:].expand(self.n_auxiliary)
-
-    def _distillation_terms(
-        self, features: Features, outputs: PolicyOutputs, ent_coef: th.Tensor
-    ) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
-        """
-        Eq. 8, the target policy's bound, and Eq. 5, the lambda calculator's similarity regulariser, with their
-        diagnostics (mean lambda and cosine similarity ``[m]``, the pivot-guarded share). The auxiliary policies and
-        the critics are constants here.
-        """
-        if isinstance(outputs, CategoricalOutputs):
-            return self._categorical_target_policy_loss(features, outputs.log_probs, ent_coef)
-        return self._gaussian_target_policy_loss(features, outputs, ent_coef)
-
     def _distils_at(self, update: int) -> bool:
         """
         Whether gradient step ``update`` computes Eq. 8 and Eq. 5: at every step under the paper's objective; under
@@ -851,103 +623,6 @@ class MRF(OffPolicyAlgorithm):
         if self.n_auxiliary == 0:
             return False
         return self.transfer.objective == "bound" or update % self.transfer.diagnostic_interval == 0
-
-    def _kl_to_auxiliaries(self, outputs: PolicyOutputs) -> th.Tensor:
-        """
-        ``KL(pi_o(.|s) || pi_i(.|s))`` for every auxiliary ``[m, B]``, differentiable in ``pi_o`` alone.
-
-        Box: closed-form between the Gaussians before the tanh. Discrete: exact.
-        """
-        n_aux = self.n_auxiliary
-        if isinstance(outputs, CategoricalOutputs):
-            target_log_probs = outputs.log_probs[-1]  # [B, n]
-            aux_log_probs = outputs.log_probs[:n_aux].detach()  # [m, B, n]
-            return (target_log_probs.exp() * (target_log_probs - aux_log_probs)).sum(dim=-1)
-        aux_mean, aux_log_std = outputs.mean[:n_aux].detach(), outputs.log_std[:n_aux].detach()  # [m, B, A]
-        return diagonal_gaussian_kl(outputs.mean[-1], outputs.log_std[-1], aux_mean, aux_log_std)
-
-    def _gaussian_target_policy_loss(
-        self, features: Features, outputs: GaussianOutputs, ent_coef: th.Tensor
-    ) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
-        """
-        Eq. 8 and Eq. 5 for Box actions.
-
-        ``a_bar``, the stand-in for the mean-value point ``xi`` of Eq. 2, is the mode ``tanh(mu_o)``, detached.
-        The KL is closed-form between the Gaussians before the tanh; ``E_{a ~ pi_o}`` is one
-        reparameterised sample; ``M_i`` (Eq. 5) is taken from the action gradients at ``a_bar``.
-        """
-        n_aux = self.n_auxiliary
-        target_mean = outputs.mean[-1]  # [B, A]
-        aux_mean, aux_log_std = outputs.mean[:n_aux].detach(), outputs.log_std[:n_aux].detach()  # [m, B, A]
-        mode = th.tanh(target_mean).detach()  # a_bar [B, A]
-
-        mode_q, mode_grads = self._values_and_action_gradients(features.critic, mode)  # [C, B], [C, B, A]
-        sample_q = self.critic.min_q(features.critic, outputs.target_action)  # [C, B], differentiable in the action
-        fusion_at_mode, _, baseline = self._fusion_at_mode(
-            features.critic, outputs, mode_q, scale_update_values=sample_q
-        )  # [m, B]
-        fusion_at_sample = self._fuse(features.critic, outputs.target_action, sample_q, baseline)  # [m, B]
-
-        kl_to_aux = self._kl_to_auxiliaries(outputs)  # [m, B]
-        aux_log_prob = squashed_gaussian_log_prob(outputs.target_pre_tanh, aux_mean, aux_log_std)  # [m, B]
-        bound = distillation_bound(
-            fusion_at_mode.confidences,
-            kl_to_aux,
-            fusion_at_sample,
-            aux_log_prob,
-            self._distillation_temperatures(ent_coef),
-            kl_coef=self.kl_coef,
-        )  # [B]
-        guarded = fusion_at_mode.guarded | fusion_at_sample.guarded  # [B]
-        mask = disagreement_mask(mode_grads[:n_aux], mode_grads[-1]) * ~guarded  # [m, B]
-        regulariser = similarity_penalty(fusion_at_mode.weights, mask)
-        diagnostics = {
-            "lambda": fusion_at_mode.confidences.detach().mean(dim=1),
-            "similarity": gradient_cosine_similarity(mode_grads[:n_aux], mode_grads[-1]).mean(dim=1),
-            "pivot_guarded_fraction": guarded.float().mean(),
-        }
-        return mean_over_unguarded_states(bound, guarded), regulariser, diagnostics
-
-    def _categorical_target_policy_loss(
-        self, features: Features, log_probs: th.Tensor, ent_coef: th.Tensor
-    ) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
-        """
-        Eq. 8 and Eq. 5 for Discrete actions (docs/mrf.md, "The equations, as implemented"): every expectation is exact.
-
-        Lambda "at ``a_bar``" is lambda weighted by ``pi_o(a|s)`` (detached, like ``a_bar``); ``dQ/da`` in Eq. 5 is
-        the centred action-value vector ``Q(s, .) - mean_a Q(s, .)``, and ``w^2`` is weighted like lambda.
-
-        :param log_probs: every component's action log-probabilities ``[C, B, n_actions]``
-        """
-        n_aux = self.n_auxiliary
-        target_log_probs, aux_log_probs = log_probs[-1], log_probs[:n_aux].detach()  # [B, n], [m, B, n]
-        target_probs = target_log_probs.exp()  # [B, n]
-        mode_weights = target_probs.detach()  # [B, n]
-        q_values = self.critic.min_q(features.critic)  # [C, B, n]
-        fusion, mode_confidences, _ = self._fusion_at_mode(
-            features.critic, CategoricalOutputs(log_probs), q_values, scale_update_values=q_values
-        )  # [m, B, n], [m, B]
-
-        kl_to_aux = self._kl_to_auxiliaries(CategoricalOutputs(log_probs))  # [m, B]
-        bound = distillation_bound(
-            mode_confidences,
-            kl_to_aux,
-            fusion,
-            aux_log_probs,
-            self._distillation_temperatures(ent_coef),
-            action_weights=target_probs,
-            kl_coef=self.kl_coef,
-        )  # [B]
-        guarded = fusion.guarded.any(dim=-1)  # a state with any guarded action is dropped [B]
-        centred = q_values - q_values.mean(dim=-1, keepdim=True)  # [C, B, n]
-        mask = disagreement_mask(centred[:n_aux], centred[-1]) * ~guarded  # [m, B]
-        regulariser = similarity_penalty(fusion.weights, mask, action_weights=mode_weights)
-        diagnostics = {
-            "lambda": mode_confidences.detach().mean(dim=1),
-            "similarity": gradient_cosine_similarity(centred[:n_aux], centred[-1]).mean(dim=1),
-            "pivot_guarded_fraction": guarded.float().mean(),
-        }
-        return mean_over_unguarded_states(bound, guarded), regulariser, diagnostics
 
     def _guidance(
         self, features: Features, outputs: PolicyOutputs, diagnostics: dict[str, th.Tensor]
@@ -960,7 +635,7 @@ class MRF(OffPolicyAlgorithm):
             return None
         guidance = critic_guidance(self.rate_component_actions(features, outputs), self.transfer.guide_coef)
         diagnostics.update(guidance_diagnostics(guidance, self.n_auxiliary))
-        return guided_distillation_loss(self._kl_to_auxiliaries(outputs), guidance)
+        return guided_distillation_loss(self.distillation.kl_to_auxiliaries(outputs), guidance)
 
     def rate_component_actions(
         self, features: Features, outputs: PolicyOutputs | None = None, critic: ComponentCritics | None = None
@@ -1080,7 +755,7 @@ class MRF(OffPolicyAlgorithm):
                     # detached policy outputs, so that they step the lambda calculator and move no policy.
                     paper_objective = self.transfer.objective == "bound"
                     distilled = outputs if paper_objective else type(outputs)(*(t.detach() for t in outputs))
-                    bound, regulariser, step_diagnostics = self._distillation_terms(features, distilled, ent_coef)
+                    bound, regulariser, step_diagnostics = self.distillation.terms(features, distilled, ent_coef)
                     policy_loss = policy_loss + bound + self.reg_coef * regulariser
                     losses["distillation_loss"].append(bound.item())
                     losses["similarity_loss"].append(regulariser.item())
@@ -1150,7 +825,7 @@ class MRF(OffPolicyAlgorithm):
         step = self._n_updates + gradient_step
         quantity, component = self._diagnose_non_finite(data)
         where = f"the {quantity} of component '{component}'" if quantity else f"the {loss_name} loss itself"
-        fix = NON_FINITE_FIXES.get(quantity, f"{_SCALE_FIX}, or {_RATE_FIX}")
+        fix = NON_FINITE_FIXES.get(quantity, DEFAULT_NON_FINITE_FIX)
         raise NonFiniteTrainingError(
             f"Non-finite training at gradient step {step}: {where} is NaN or infinite (the {loss_name} loss is "
             f"{loss.item()}). Likely fix: {fix}. See docs/mrf.md, 'No silent failure'."
@@ -1182,7 +857,7 @@ class MRF(OffPolicyAlgorithm):
             if self.fusion == "advantage" and not th.isnan(scale).all():
                 quantities["advantage scale"] = scale
             if self.n_auxiliary > 0:
-                quantities["lambda"] = self._fusion_at_mode(features.critic, outputs)[1]  # [m, B]
+                quantities["lambda"] = self.distillation.fusion_at_mode(features.critic, outputs)[1]  # [m, B]
         for quantity, values in quantities.items():
             finite = th.isfinite(values).reshape(values.shape[0], -1).all(dim=1)  # [C] (lambda: [m])
             if not finite.all():
@@ -1209,7 +884,7 @@ class MRF(OffPolicyAlgorithm):
                 mean, log_std = self.policy.actor(actor_features)  # [C, B, A]
                 # Lambda at the mode reads no sample of pi_o: its mode stands in for one.
                 outputs = GaussianOutputs(mean, log_std, th.tanh(mean[-1]), mean[-1])
-            confidences = self._fusion_at_mode(critic_features, outputs)[1]  # [m, B]
+            confidences = self.distillation.fusion_at_mode(critic_features, outputs)[1]  # [m, B]
         return confidences.T.cpu().numpy()
 
     def shaping_report(self, eval_env: GymEnv | None = None, n_eval_episodes: int = 5) -> ShapingReport:
@@ -1251,6 +926,7 @@ class MRF(OffPolicyAlgorithm):
             "critic",
             "critic_target",
             "lambda_net",
+            "distillation",
             "fusion_stats",
             "batch_norm_stats",
             "batch_norm_stats_target",

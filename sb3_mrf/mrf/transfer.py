@@ -258,6 +258,21 @@ def critic_guidance(ratings: th.Tensor, coef: float, margin: float = GUIDE_MARGI
     return Guidance(guide, guide_weight(best_preference, coef, margin), (preference > margin).to(ratings.dtype))
 
 
+def guidance_diagnostics(guidance: Guidance, n_auxiliary: int) -> dict[str, th.Tensor]:
+    """
+    What the guide did over a batch: ``guided_fraction``, the share of states pulled towards a guide;
+    ``guide_share`` ``[m]``, each auxiliary's share of those; ``preferred`` ``[m]``, the share of states where
+    ``Q_o`` prefers each auxiliary's action to ``pi_o``'s.
+    """
+    guided = (guidance.weight > 0).to(guidance.weight.dtype)  # [B]
+    guided_per_aux = th.zeros(n_auxiliary, device=guided.device).index_add_(0, guidance.guide, guided)  # [m]
+    return {
+        "guided_fraction": guided.mean(),
+        "guide_share": guided_per_aux / guided.sum().clamp(min=1.0),
+        "preferred": guidance.preferred.mean(dim=1),
+    }
+
+
 def guide_weight(preference: th.Tensor, coef: float, margin: float) -> th.Tensor:
     """``beta = coef * clip((p - margin) / margin, 0, 1)``: 0 up to the margin, ``coef`` from twice the margin."""
     return coef * ((preference - margin) / max(margin, 1e-6)).clamp(0.0, 1.0)
