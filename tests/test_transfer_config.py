@@ -27,20 +27,12 @@ def make_pendulum() -> gym.Env:
 def test_the_presets_and_their_names_are_one_config_each():
     assert TransferConfig.from_argument("guided") == TransferConfig.guided() == TransferConfig()
     assert TransferConfig.from_argument("paper") == TransferConfig.paper()
-    paper = TransferConfig.paper()
-    assert (paper.objective, paper.guided_pull, paper.scheduled, paper.episode_return_bound) == (
-        "bound",
-        False,
-        False,
-        False,
-    )
-    guided = TransferConfig.guided()
-    assert (guided.objective, guided.guided_pull, guided.scheduled, guided.episode_return_bound) == (
-        "sac",
-        True,
-        True,
-        True,
-    )
+
+    def mechanisms(config: TransferConfig) -> tuple:
+        return config.objective, config.guided_pull, config.scheduled, config.episode_return_bound
+
+    assert mechanisms(TransferConfig.paper()) == ("bound", False, False, False)
+    assert mechanisms(TransferConfig.guided()) == ("sac", True, True, True)
     assert TransferConfig.paper(behaviour="scheduled").scheduled  # a preset with one field changed
 
 
