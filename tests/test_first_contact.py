@@ -1,5 +1,6 @@
 """A user's own env meeting MRF for the first time: the slips it can have get an error that names the fix."""
 
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -130,8 +131,6 @@ def test_action_noise_on_discrete_actions_is_refused_not_ignored():
 
 
 def test_the_report_on_a_bare_gym_env_evaluates_without_sb3s_monitor_warning():
-    import warnings
-
     from sb3_mrf import ShapingRewardWrapper
 
     def upright(obs: Any, action: Any, next_obs: Any, info: Any) -> float:
@@ -143,3 +142,35 @@ def test_the_report_on_a_bare_gym_env_evaluates_without_sb3s_monitor_warning():
         warnings.simplefilter("error")  # the README's quick start call, with a plain gym.make env
         report = model.shaping_report(eval_env=gym.make("Pendulum-v1"), n_eval_episodes=1)
     assert np.isfinite(report.target_return)
+
+
+# --- every step that changes learning is counted ---------------------------------------------------------------
+
+
+class CountingEnv(OwnEnv):
+    """Counts ``step`` over every instance a run creates (class-wide), so that no hidden copy goes unseen."""
+
+    steps = 0
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        type(self).steps += 1
+        return super().step(action)
+
+
+gym.register("CountingFiveStep-v0", entry_point=CountingEnv)
+
+
+@pytest.mark.parametrize("make_env", ["by_hand", "registered"])
+@pytest.mark.parametrize("n_envs", [1, 3])
+def test_with_the_default_settings_every_env_step_is_one_of_num_timesteps(make_env, n_envs):
+    from stable_baselines3.common.env_util import make_vec_env
+
+    CountingEnv.steps = 0
+    env = make_vec_env(CountingEnv if make_env == "by_hand" else "CountingFiveStep-v0", n_envs=n_envs, seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the default is one algorithm on any env: nothing to warn about
+        model = MRF("MlpPolicy", env, learning_starts=30, policy_kwargs=dict(net_arch=[8]), seed=0)
+        # past 1000 steps, where the evaluated guide of e3d1702 played its first uncounted episodes
+        model.learn(1_100)
+    assert model.behaviour_schedule is not None and model.behaviour_schedule.acting_steps[:-1].sum() > 0
+    assert CountingEnv.steps == model.num_timesteps
