@@ -1,4 +1,4 @@
-"""The paper's environments, each emitting its shaping rewards, registered with gymnasium.
+"""The paper's environments and the generated shaping tasks, each emitting its shaping rewards, registered.
 
 Every env follows the contract of :mod:`sb3_mrf.wrappers`: the step's scalar reward is the original
 reward ``r_o``, ``info["shaping_rewards"]`` holds the float32 vector of shaping rewards ``f_1..f_n``
@@ -27,4 +27,10 @@ for _env_id, (_entry_point, _max_episode_steps) in _ENVS.items():
 
 ENV_IDS = tuple(_ENVS)
 
-__all__ = ["ENV_IDS"]
+# Generated tasks whose terms' kinds are known (sb3_mrf.envs.shaping_tasks): ground truth for the shaping report and
+# the transfer, not one of the paper's envs. Their time limit depends on the action space, so the factory sets it.
+SHAPING_TASK_ID = "ShapingTask-v0"
+if SHAPING_TASK_ID not in gym.registry:
+    gym.register(id=SHAPING_TASK_ID, entry_point="sb3_mrf.envs.shaping_tasks:make_shaping_task")
+
+__all__ = ["ENV_IDS", "SHAPING_TASK_ID"]

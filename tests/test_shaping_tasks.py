@@ -1,0 +1,148 @@
+"""The generated shaping tasks: each term plays the role its kind names, on Box and Discrete actions alike."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sb3_mrf import MRF
+from sb3_mrf.envs.shaping_tasks import (
+    DISCOUNT,
+    GOAL_REWARD,
+    KINDS,
+    MIN_GOAL_DISTANCE,
+    ShapingTask,
+    make_shaping_task,
+)
+
+task_seeds = st.integers(0, 10_000)
+action_types = st.sampled_from(["box", "discrete"])
+
+
+def grid_of_positions(n: int = 41) -> np.ndarray:
+    axis = np.linspace(-1.0, 1.0, n)
+    return np.stack(np.meshgrid(axis, axis), axis=-1).reshape(-1, 2)  # [n * n, 2]
+
+
+def per_step_values(task: ShapingTask, term: int, positions: np.ndarray) -> np.ndarray:
+    """The term's reward for arriving at each position (the helpful term's too, from the start)."""
+    return np.array([task.shaping_rewards(task.start, position)[term] for position in positions])
+
+
+@settings(max_examples=30, deadline=None)
+@given(task_seed=task_seeds, actions=action_types)
+def test_a_task_is_its_seeds_and_its_names_say_nothing_of_the_kinds(task_seed, actions):
+    task, again = ShapingTask(task_seed, actions), ShapingTask(task_seed, actions)
+    assert task.term_kinds == again.term_kinds and np.array_equal(task.goal, again.goal)
+    assert task.shaping_names == tuple(f"term_{i}" for i in range(len(task.term_kinds)))
+    assert set(task.term_kinds) <= set(KINDS) and len(task.term_kinds) >= 1
+    assert np.linalg.norm(task.goal - task.start) >= 2.0 * MIN_GOAL_DISTANCE  # a far goal: the side is 2
+    _, info = task.reset()
+    _, _, _, _, info = task.step(task.action_space.sample())
+    assert info["shaping_rewards"].shape == (len(task.shaping_names),)
+
+
+def test_the_tasks_vary_their_layout_kinds_and_scales():
+    tasks = [ShapingTask(seed) for seed in range(30)]
+    assert len({task.term_kinds for task in tasks}) > 5
+    assert len({tuple(np.round(task.goal, 3)) for task in tasks}) == 30
+    assert {kind for task in tasks for kind in task.term_kinds} == set(KINDS)
+
+
+@settings(max_examples=20, deadline=None)
+@given(task_seed=task_seeds, actions=action_types, action_seed=st.integers(0, 100))
+def test_the_helpful_term_is_potential_based_shaping_towards_the_goal(task_seed, actions, action_seed):
+    task = ShapingTask(task_seed, actions, kinds=("helpful",))
+    scale = task.terms[0].scale
+    task.action_space.seed(action_seed)
+    task.reset()
+    discounted, discount = 0.0, 1.0
+    for _ in range(30):
+        _, _, terminated, _, info = task.step(task.action_space.sample())
+        discounted += discount * float(info["shaping_rewards"][0])
+        discount *= DISCOUNT
+        if terminated:
+            break
+    # sum_t gamma^t (gamma Phi(s_t+1) - Phi(s_t)) telescopes to gamma^T Phi(s_T) - Phi(s_0)
+    expected = scale * (discount * task.potential(task.position) - task.potential(task.start))
+    assert discounted == pytest.approx(expected, rel=1e-4, abs=1e-4)
+    assert task.potential(task.goal) == 0.0 and task.potential(task.start) == -1.0
+
+
+@settings(max_examples=20, deadline=None)
+@given(task_seed=task_seeds)
+def test_the_noise_term_has_zero_mean_over_the_square(task_seed):
+    task = ShapingTask(task_seed, kinds=("noise",))
+    values = per_step_values(task, 0, grid_of_positions(120))
+    assert abs(values.mean()) < 0.05 * task.terms[0].scale
+    assert values.std() > 0.1 * task.terms[0].scale  # and it does depend on the state
+
+
+@settings(max_examples=20, deadline=None)
+@given(task_seed=task_seeds, actions=action_types)
+def test_the_adverse_terms_optimum_lies_away_from_the_goal_and_outweighs_it_when_summed(task_seed, actions):
+    task = ShapingTask(task_seed, actions, kinds=("helpful", "adverse"))
+    adverse = task.term_kinds.index("adverse")
+    positions = grid_of_positions()
+    best = positions[np.argmax(per_step_values(task, adverse, positions))]
+    assert np.linalg.norm(best - task.goal) > np.linalg.norm(task.start - task.goal)  # beyond the start
+    # Summed: staying at its point for the time limit pays more than going to the goal and its shaping
+    stay = task.max_episode_steps * task.shaping_rewards(best, best).sum()
+    go = GOAL_REWARD + task.terms[1 - adverse].scale
+    assert stay > go
+
+
+@settings(max_examples=20, deadline=None)
+@given(task_seed=task_seeds, actions=action_types)
+def test_the_decoys_optimum_is_not_the_goal_but_lies_the_goals_way(task_seed, actions):
+    task = ShapingTask(task_seed, actions, kinds=("decoy",))
+    positions = grid_of_positions()
+    best = positions[np.argmax(per_step_values(task, 0, positions))]
+    assert not task.reached_goal(best)
+    assert np.linalg.norm(best - task.goal) < np.linalg.norm(task.start - task.goal)  # it first leads goal-wards
+
+
+def one_step_from_the_goal(task: ShapingTask) -> tuple[np.ndarray, object]:
+    """A position beside the goal, towards the square's centre, and the action that steps onto the goal."""
+    side = -1.0 if task.goal[0] > 0 else 1.0
+    if task.discrete:
+        cell = task._to_cell(task.goal) + np.array([int(side), 0])
+        return task._from_cell(cell), 2 if side > 0 else 3  # GRID_MOVES[2] is (-1, 0), GRID_MOVES[3] is (1, 0)
+    return task.goal + np.array([side * 0.14, 0.0]), np.array([-side, 0.0], dtype=np.float32)
+
+
+@pytest.mark.parametrize("actions", ["box", "discrete"])
+def test_the_goal_pays_and_ends_the_episode_and_the_time_limit_truncates(actions):
+    env = gym.make("ShapingTask-v0", task_seed=1, actions=actions)
+    task = env.unwrapped
+    assert env.get_wrapper_attr("shaping_names") == task.shaping_names
+    env.reset(seed=0)
+    task.position, action = one_step_from_the_goal(task)
+    assert not task.reached_goal(task.position)
+    _, reward, terminated, truncated, _ = env.step(action)
+    assert (reward, terminated, truncated) == (GOAL_REWARD, True, False)
+    env.reset(seed=0)
+    steps, truncated = 0, False
+    while not truncated:
+        _, reward, terminated, truncated, _ = env.step(task.action_space.sample())
+        steps += 1
+        assert not terminated or reward == GOAL_REWARD
+        if terminated:
+            env.reset()
+    assert steps >= task.max_episode_steps and reward == -0.05
+
+
+def test_bad_task_settings_are_refused():
+    with pytest.raises(ValueError, match=r"actions must be one of \('box', 'discrete'\), got 'grid'"):
+        ShapingTask(actions="grid")
+    with pytest.raises(ValueError, match="kinds must be a non-empty tuple of"):
+        ShapingTask(kinds=("good",))
+
+
+@pytest.mark.parametrize("actions", ["box", "discrete"])
+def test_mrf_learns_on_a_generated_task(actions):
+    env = make_shaping_task(task_seed=2, actions=actions)
+    model = MRF("MlpPolicy", env, learning_starts=50, policy_kwargs=dict(net_arch=[16]), seed=0).learn(300)
+    assert model.shaping_names == env.unwrapped.shaping_names
+    assert len(model.shaping_report().rows) == len(env.unwrapped.term_kinds)
