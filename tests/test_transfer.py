@@ -550,3 +550,28 @@ def test_random_walks_report_calls_away_adverse_and_approach_helpful_on_most_see
         verdicts.append({row.name: row.verdict for row in model.shaping_report().rows})
     assert sum(v["away"] == "adverse" for v in verdicts) >= 4, verdicts
     assert sum(v["approach"] == "helpful" for v in verdicts) >= 4, verdicts
+
+
+def test_before_any_gradient_step_every_row_says_not_measured(capsys):
+    from sb3_mrf import LambdaLoggerCallback
+
+    model = MRF("MlpPolicy", "RandomWalk-v0", seed=0, **TINY)
+    model.learn(0, callback=LambdaLoggerCallback())
+    assert "not measured" in capsys.readouterr().out  # the report printed at the end of training
+    assert [row.verdict for row in model.shaping_report().rows] == ["not measured"] * 3
+    assert verdict(float("nan"), 0.0, float("nan")) == "not measured"  # a guide share of 0 measures nothing
+    assert verdict(float("nan"), 0.2, float("nan")) == "helpful"  # one measured column is evidence
+
+
+@pytest.mark.parametrize("transfer", ["guided", "paper"])
+def test_a_loaded_model_reports_what_it_measured(tmp_path, transfer):
+    model = MRF("MlpPolicy", "RandomWalk-v0", transfer=transfer, seed=0, **TINY).learn(300)
+    model.component_returns = {name: 1.0 + i for i, name in enumerate(model.component_names)}
+    before = model.shaping_report()
+    assert all(np.isfinite(row.preferred) and np.isfinite(row.similarity) for row in before.rows)
+    assert str(model.shaping_report()) == str(before)  # the report samples nothing: the same twice
+    model.save(tmp_path / "model")
+    loaded = MRF.load(tmp_path / "model", env=gym.make("RandomWalk-v0"))
+    assert loaded.replay_buffer.size() == 0  # nothing left to sample: the evidence came with the model
+    assert str(loaded.shaping_report()) == str(before)
+    assert [row.verdict for row in loaded.shaping_report().rows] == [row.verdict for row in before.rows]

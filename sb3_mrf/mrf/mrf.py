@@ -52,6 +52,7 @@ from sb3_mrf.mrf.transfer import (
     critic_guidance,
     guidance_diagnostics,
     guided_distillation_loss,
+    preferred_auxiliaries,
     transfer_from_saved_options,
 )
 
@@ -233,7 +234,8 @@ class MRF(OffPolicyAlgorithm):
         self.log_ent_coef: th.Tensor | None = None
         self.ent_coef_optimizer: th.optim.Adam | None = None
         self.shaping_names: tuple[str, ...] | None = read_shaping_names(self.env) if self.env is not None else None
-        # Per-component diagnostics of the last `train` call, read by LambdaLoggerCallback and the shaping report.
+        # Per-component diagnostics of the last `train` call, read by LambdaLoggerCallback and the shaping report, and
+        # saved with the model, so that a loaded model reports what it measured.
         self.fusion_stats: dict[str, np.ndarray] = {}
         # Each component's last evaluated return on r_o, by name (LambdaLoggerCallback), for the shaping report.
         self.component_returns: dict[str, float] = {}
@@ -761,6 +763,9 @@ class MRF(OffPolicyAlgorithm):
                     losses["similarity_loss"].append(regulariser.item())
                 # Transfer (beyond the paper): the critic-guided pull towards the auxiliary that Q_o rates best.
                 guidance_loss = self._guidance(features, outputs, step_diagnostics) if self.n_auxiliary > 0 else None
+                if distils and "preferred" not in step_diagnostics:  # the guide measures it where it pulls
+                    ratings = self.rate_component_actions(features, outputs)  # [C, B]
+                    step_diagnostics["preferred"] = preferred_auxiliaries(ratings).float().mean(dim=1)
                 if guidance_loss is not None:
                     policy_loss = policy_loss + guidance_loss
                     losses["guidance_loss"].append(guidance_loss.item())
@@ -927,7 +932,6 @@ class MRF(OffPolicyAlgorithm):
             "critic_target",
             "lambda_net",
             "distillation",
-            "fusion_stats",
             "batch_norm_stats",
             "batch_norm_stats_target",
         ]

@@ -4,10 +4,7 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
-import torch as th
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-
-from sb3_mrf.mrf.transfer import preferred_auxiliaries
 
 # A term is "adverse" when its critic's action gradient points against Q_o's: mean cosine at most this, unless
 # its own policy scores on r_o within RETURN_TOLERANCE (relative) of pi_o's. Once pi_o solves a task no state
@@ -29,7 +26,9 @@ ADVERSE_RETURN_GAP = 0.5
 HELPFUL_SHARE = 0.05
 HELPFUL_SIMILARITY = 0.2
 HELPFUL_LEAD_T = 1.645
-REPORT_STATES = 1024
+# Where no column measured anything (before the first gradient step, or a model saved before the report's evidence
+# was), there is no verdict: no data is not evidence of no use.
+NOT_MEASURED = "not measured"
 
 
 @dataclass(frozen=True)
@@ -39,7 +38,7 @@ class ShapingTermReport:
 
     :param name: the shaping term (or ``"original"``, the extra ``f = 0`` learner)
     :param return_on_r_o: its own policy's deterministic return on ``r_o`` (NaN when not evaluated)
-    :param preferred: share of recent replay states where ``Q_o`` prefers its action to ``pi_o``'s
+    :param preferred: share of the last ``train`` call's states where ``Q_o`` prefers its action to ``pi_o``'s
     :param acting_share: its share of the acting steps (0 unless ``TransferConfig(behaviour="scheduled")``)
     :param acting_lead: the mean advantage on ``r_o`` of its acting segments minus that of ``pi_o``'s, in ``r_o``'s
         units (as ``Q_o`` learns it: normalised under ``VecNormalize``; NaN unless scheduled, or under 2 segments)
@@ -65,7 +64,7 @@ class ShapingTermReport:
 
 # The report's columns per term, in ShapingTermReport's order, and the verdicts a term can get
 REPORT_COLUMNS = tuple(field.name for field in fields(ShapingTermReport) if field.name != "name")
-VERDICTS = ("helpful", "unused", "adverse")
+VERDICTS = ("helpful", "unused", "adverse", NOT_MEASURED)
 
 
 @dataclass(frozen=True)
@@ -110,15 +109,21 @@ def verdict(
     acting_lead_t: float = math.nan,
 ) -> str:
     """
-    ``"adverse"``, ``"helpful"`` or ``"unused"``, by the thresholds above.
+    ``"adverse"``, ``"helpful"`` or ``"unused"``, by the thresholds above; ``"not measured"`` where training measured
+    nothing of the term: no preference, similarity or acting lead, and no guide share above 0 (with no guided pull it
+    is 0 by construction). The returns on ``r_o`` alone refine a verdict, they do not make one: an untrained policy's
+    return says nothing of what its term does.
 
     NaN similarity is not adverse; NaN returns (not evaluated) leave the similarity to decide; a NaN lead (not
     scheduled) is no evidence either way.
     """
+    measured = [value for value in (preferred, similarity, acting_lead_t) if not math.isnan(value)]
+    if not measured and not guide_share > 0:  # False on NaN
+        return NOT_MEASURED
     scores_as_pi_o = return_on_r_o >= target_return - RETURN_TOLERANCE * abs(target_return)  # False on NaN
     if similarity <= ADVERSE_SIMILARITY and not scores_as_pi_o:
         return "adverse"
-    guided = max(preferred, guide_share) >= HELPFUL_SHARE
+    guided = preferred >= HELPFUL_SHARE or guide_share >= HELPFUL_SHARE  # False on NaN
     taught = guided or acting_lead_t >= HELPFUL_LEAD_T  # False on a NaN lead
     if taught or similarity >= HELPFUL_SIMILARITY:
         return "helpful"
@@ -127,18 +132,10 @@ def verdict(
     return "unused"
 
 
-def preferred_shares(model: OffPolicyAlgorithm, n_states: int = REPORT_STATES) -> np.ndarray:
-    """The share of replay states where ``Q_o`` prefers each auxiliary's action to ``pi_o``'s ``[m]``."""
-    data = model.replay_buffer.sample(min(n_states, model.replay_buffer.size()), env=model._vec_normalize_env)
-    model.policy.set_training_mode(False)  # as `predict`: BatchNorm and Dropout of the extractors in eval mode
-    with th.no_grad():
-        ratings = model.rate_component_actions(model.policy.features(data.observations))  # [C, B]
-    return preferred_auxiliaries(ratings).float().mean(dim=1).cpu().numpy()
-
-
 def shaping_report(model: OffPolicyAlgorithm, component_returns: dict[str, float] | None = None) -> ShapingReport:
     """
-    Measure every auxiliary component of a trained ``model``: see ``ShapingTermReport``.
+    Every auxiliary component of ``model``, from what training measured (``MRF.fusion_stats``, saved with the model)
+    and the returns on ``r_o``: see ``ShapingTermReport``. It samples nothing, so it is the same after a load.
 
     :param component_returns: each component's return on ``r_o``, by name (``LambdaLoggerCallback`` evaluates
         them); NaN where absent
@@ -152,8 +149,8 @@ def shaping_report(model: OffPolicyAlgorithm, component_returns: dict[str, float
     schedule = model.behaviour_schedule
     acting = schedule.acting_shares()[:-1] if schedule is not None else np.zeros(n_aux)
     lead, lead_t = schedule.advantages.lead_over_target() if schedule is not None else (nan, nan)
-    guidance = stats.get("guide_share", np.zeros(n_aux))
-    preferred = preferred_shares(model) if model.replay_buffer.size() > 0 else nan
+    guidance = stats.get("guide_share", nan if model.transfer.guided_pull else np.zeros(n_aux))
+    preferred = stats.get("preferred", nan)
     similarity = stats.get("similarity", nan)
     target_return = float(returns.get("target", math.nan))
     rows = []
