@@ -139,7 +139,8 @@ class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
     ``r_o``, and seeds it with the model's seed, as the zoo seeds its own eval env. Saved arrays:
     ``train_timesteps``, ``lambda`` ``[T, n_aux]``, ``similarity`` ``[T, n_aux]``, ``eval_timesteps``,
     ``eval_returns`` ``[E, n_components]``, the names, and the final shaping report's columns as
-    ``report_<column>`` ``[n_aux]`` with ``report_target_return``, ``pi_o``'s (``MRF.shaping_report``).
+    ``report_<column>`` ``[n_aux]`` with ``report_target_return`` and ``report_target_first_goal``, ``pi_o``'s
+    (``MRF.shaping_report``).
 
     :param log_path: the npz file to write at the end of training
     :param record_freq: record lambda and similarity every ``record_freq`` steps
@@ -199,6 +200,7 @@ class BenchmarkDiagnosticsCallback(LambdaLoggerCallback):
             eval_returns=np.array([row[1] for row in self._eval_rows], dtype=np.float64),
             component_names=np.array(self.model.component_names, dtype=str),
             report_target_return=np.float64(shaping_report.target_return),
+            report_target_first_goal=np.float64(shaping_report.target_first_goal),
             **report,
         )
         super()._on_training_end()

@@ -355,7 +355,7 @@ def test_the_tiny_benchmark_tabulates_each_mrf_runs_shaping_report(tiny_random_w
     assert [row["verdict"] for row in report] == list(diagnostics["report_verdict"])  # judged by the same rule
     assert float(report[0]["target_return"]) == pytest.approx(float(diagnostics["report_target_return"]))
     counts = Path(tiny_random_walk, "verdicts.md").read_text().splitlines()
-    assert counts[0] == "| env | method | term | seeds | helpful | unused | adverse | not measured |"
+    assert counts[0] == "| env | method | term | seeds | helpful | absorbed | unused | adverse | not measured |"
     cells = [[int(cell) for cell in line.strip("| ").split(" | ")[3:]] for line in counts[2:]]
     assert len(cells) == 3 and all(seeds == 1 and sum(verdicts) == 1 for seeds, *verdicts in cells)
 

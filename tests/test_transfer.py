@@ -21,6 +21,7 @@ from sb3_mrf.mrf.report import ShapingReport, ShapingTermReport, verdict
 from sb3_mrf.mrf.transfer import (
     BehaviourSchedule,
     SegmentAdvantages,
+    Successes,
     TransferConfig,
     critic_guidance,
     guided_distillation_loss,
@@ -453,18 +454,41 @@ def test_verdict_thresholds():
 
 def test_the_printed_report_shows_the_lead_with_its_t_and_nan_where_nothing_was_scheduled():
     common = dict(return_on_r_o=99.8, preferred=0.0, guide_share=0.0, mean_lambda=0.5, similarity=0.1)
+    scheduled = dict(acting_share=0.1, acting_lead=21.08, acting_lead_t=1.89, goal_share=0.75, goals_before_target=12)
+    unscheduled = dict(acting_share=0.0, acting_lead=math.nan, acting_lead_t=math.nan, goal_share=math.nan)
     rows = (
-        ShapingTermReport(
-            "scheduled", acting_share=0.1, acting_lead=21.08, acting_lead_t=1.89, verdict="helpful", **common
-        ),
-        ShapingTermReport(
-            "unscheduled", acting_share=0.0, acting_lead=math.nan, acting_lead_t=math.nan, verdict="unused", **common
-        ),
+        ShapingTermReport("scheduled", **scheduled, verdict="absorbed", **common),
+        ShapingTermReport("unscheduled", **unscheduled, goals_before_target=math.nan, verdict="unused", **common),
     )
-    lines = str(ShapingReport(99.8, rows)).splitlines()
-    assert lines[1].split(" | ")[4] == "acting lead (t)"
-    assert lines[2].split(" | ")[4] == "+21.08 (+1.9)"
-    assert lines[3].split(" | ")[4] == "nan"
+    lines = str(ShapingReport(99.8, rows, target_first_goal=5120.0)).splitlines()
+    assert lines[0] == "Shaping report (pi_o's return on r_o: 99.8; its first goal at step 5120)"
+    assert lines[1].split(" | ")[4] == "acting lead (t)" and lines[1].split(" | ")[6] == "goals (before pi_o)"
+    assert [lines[2].split(" | ")[k] for k in (4, 6)] == ["+21.08 (+1.9)", "0.75 (12)"]
+    assert [lines[3].split(" | ")[k] for k in (4, 6)] == ["nan", "nan"]
+    assert str(ShapingReport(99.8, rows)).splitlines()[0] == "Shaping report (pi_o's return on r_o: 99.8)"
+
+
+def test_a_term_whose_policy_reached_the_goal_first_taught_and_is_absorbed_once_pi_o_does():
+    taught = dict(preferred=0.0, guide_share=0.0, similarity=0.0, goals_before_target=3)
+    assert verdict(**taught, target_reached_goal=True) == "absorbed"
+    assert verdict(**taught, target_reached_goal=False) == "helpful"  # still the only way to the goal
+    assert verdict(**{**taught, "goals_before_target": 2}, target_reached_goal=True) == "unused"  # under the count
+    # It outranks the critics' disagreement: its policy did reach the task's own goal
+    assert verdict(0.0, 0.0, -0.5, -1.0, 99.8, goals_before_target=5, target_reached_goal=True) == "absorbed"
+
+
+def test_successes_count_which_component_reached_the_goal_and_who_was_first():
+    successes = Successes(3)
+    assert np.isnan(successes.shares()).all()
+    successes.record(np.array([0, 0]), num_timesteps=100)
+    successes.record(np.array([1]), num_timesteps=150)
+    successes.record(np.array([2, 0]), num_timesteps=400)  # pi_o's first: what came before it taught
+    successes.record(np.array([2]), num_timesteps=500)
+    assert successes.count.tolist() == [3, 1, 2]
+    # Up to and including the step of pi_o's first success: then pi_o's acting had not yet reached the goal
+    assert successes.before_target.tolist() == [3, 1, 1]
+    np.testing.assert_array_equal(successes.first_step, [100, 150, 400])
+    np.testing.assert_allclose(successes.shares(), [0.5, 1 / 6, 1 / 3])
 
 
 def test_a_policy_that_acted_better_than_pi_o_is_helpful_after_pi_o_caught_up():

@@ -29,7 +29,8 @@ from sb3_mrf.mrf.report import REPORT_COLUMNS, VERDICTS, verdict
 # The final shaping report in diagnostics.npz (BenchmarkDiagnosticsCallback): one value per auxiliary component
 # for each column, and pi_o's own return
 REPORT_TARGET = "report_target_return"
-REPORT_KEYS = (*(f"report_{column}" for column in REPORT_COLUMNS), REPORT_TARGET)
+REPORT_TARGET_FIRST_GOAL = "report_target_first_goal"
+REPORT_KEYS = (*(f"report_{column}" for column in REPORT_COLUMNS), REPORT_TARGET, REPORT_TARGET_FIRST_GOAL)
 
 
 def load_curve(spec: RunSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -172,7 +173,11 @@ def report_rows(runs: dict[RunKey, RunRecord]) -> list[dict[str, Any]]:
             continue
         target_return = float(diagnostics.get(REPORT_TARGET, np.nan))
         for i, term in enumerate(diagnostics["auxiliary_names"]):
-            row = {column: diagnostics[f"report_{column}"][i].item() for column in REPORT_COLUMNS}
+            # Runs recorded before a column existed read NaN there: no evidence either way
+            row = {
+                column: diagnostics[f"report_{column}"][i].item() if f"report_{column}" in diagnostics else np.nan
+                for column in REPORT_COLUMNS
+            }
             recorded = row["verdict"]
             if not np.isnan(target_return):
                 row["verdict"] = verdict(
@@ -182,6 +187,8 @@ def report_rows(runs: dict[RunKey, RunRecord]) -> list[dict[str, Any]]:
                     return_on_r_o=row["return_on_r_o"],
                     target_return=target_return,
                     acting_lead_t=row["acting_lead_t"],
+                    goals_before_target=row["goals_before_target"],
+                    target_reached_goal=bool(np.isfinite(diagnostics.get(REPORT_TARGET_FIRST_GOAL, np.nan))),
                 )
             rows.append(
                 {"env": env_id, "method": method, "seed": seed, "term": str(term), **row}

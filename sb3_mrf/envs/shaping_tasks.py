@@ -9,7 +9,7 @@ term is built to play one role, its kind:
   the way to the goal;
 - ``noise``: zero-mean over the square and state-dependent, ``scale * u(cell(s'))`` with ``u`` a fixed draw in
   ``[-1, 1]`` per cell of a coarse tiling, centred on its mean: it points nowhere;
-- ``adverse``: a reward for being near a point on the far side of the start from the goal,
+- ``adverse``: a reward for being near the corner of the square farthest from the goal,
   ``scale * (1 - |s' - p| / diameter)`` per step, large enough that its optimum (staying at ``p``) outweighs the
   goal's reward when the terms are summed;
 - ``decoy``: a reward for being near a point beside the path, about 40% of the way to the goal and off to the side,
@@ -125,8 +125,9 @@ class ShapingTask(gym.Env[np.ndarray, Any]):
             return ShapingTerm(kind, float(np.exp(rng.uniform(np.log(5.0), np.log(50.0)))), self.goal)
         if kind == "noise":
             return ShapingTerm(kind, float(np.exp(rng.uniform(np.log(0.05), np.log(1.0)))), self.goal)
-        if kind == "adverse":  # beyond the start, away from the goal; per step, so that staying there dominates
-            point = np.clip(self.start - 0.5 * path / np.linalg.norm(path), -1.0, 1.0)
+        if kind == "adverse":  # the corner farthest from the goal; per step, so that staying there dominates
+            corners = np.array([[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]])
+            point = corners[np.argmax(np.linalg.norm(corners - self.goal, axis=1))]
             return ShapingTerm(kind, float(np.exp(rng.uniform(np.log(1.0), np.log(3.0)))), point)
         side = np.array([-path[1], path[0]]) * rng.choice([-1.0, 1.0])  # the decoy: beside the path, 40% along
         point = np.clip(self.start + 0.4 * path + 0.35 * side, -1.0, 1.0)

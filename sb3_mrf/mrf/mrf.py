@@ -482,7 +482,9 @@ class MRF(OffPolicyAlgorithm):
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         # `num_timesteps` has already counted this step: the schedule acted if it had reached `learning_starts` before.
         if self.behaviour_schedule is not None and self.num_timesteps - self.n_envs >= self.learning_starts:
-            self.behaviour_schedule.record_step(reward, dones)
+            truncated = np.array([info.get("TimeLimit.truncated", False) for info in infos])
+            succeeded = np.flatnonzero(dones & ~truncated & (reward > 0))  # the goal: a terminal step that pays
+            self.behaviour_schedule.record_step(reward, dones, succeeded, self.num_timesteps)
 
     def dump_logs(self) -> None:
         if self.behaviour_schedule is not None:

@@ -26,6 +26,12 @@ ADVERSE_RETURN_GAP = 0.5
 HELPFUL_SHARE = 0.05
 HELPFUL_SIMILARITY = 0.2
 HELPFUL_LEAD_T = 1.645
+# A term "taught" when its policy reached the goal (an episode ending at a terminal step with r_o > 0) at least this
+# many times before pi_o first did: those transitions are in the replay that pi_o learns from. It is "absorbed" once
+# pi_o reaches the goal too, and "helpful" while pi_o does not. A provisional count, not yet calibrated on tasks whose
+# terms' roles are known (sb3_mrf.envs.shaping_tasks): a noise term's policy can stumble onto a goal.
+TEACHING_GOALS = 3
+ABSORBED = "absorbed"
 # Where no column measured anything (before the first gradient step, or a model saved before the report's evidence
 # was), there is no verdict: no data is not evidence of no use.
 NOT_MEASURED = "not measured"
@@ -45,9 +51,13 @@ class ShapingTermReport:
     :param acting_lead_t: Welch's t statistic of ``acting_lead``
     :param guide_share: its share of the guided states in the last ``train`` call (0 where
         ``TransferConfig.guide_coef`` is 0)
+    :param goal_share: its share of all the goals reached in training, by whichever policy was acting (episodes that
+        ended at a terminal step with ``r_o > 0``; NaN before the first, or unless scheduled)
+    :param goals_before_target: the goals its policy reached before ``pi_o`` first did (NaN unless scheduled)
     :param mean_lambda: its mean confidence ``lambda_i`` in the last ``train`` call
     :param similarity: the mean cosine of ``dQ_i/da`` and ``dQ_o/da`` in the last ``train`` call
-    :param verdict: ``"helpful"``, ``"unused"`` or ``"adverse"`` (thresholds above, and in docs/mrf.md)
+    :param verdict: ``"helpful"``, ``"absorbed"``, ``"unused"``, ``"adverse"`` or ``"not measured"`` (thresholds
+        above, and in docs/mrf.md)
     """
 
     name: str
@@ -57,6 +67,8 @@ class ShapingTermReport:
     acting_lead: float
     acting_lead_t: float
     guide_share: float
+    goal_share: float
+    goals_before_target: float
     mean_lambda: float
     similarity: float
     verdict: str
@@ -64,15 +76,19 @@ class ShapingTermReport:
 
 # The report's columns per term, in ShapingTermReport's order, and the verdicts a term can get
 REPORT_COLUMNS = tuple(field.name for field in fields(ShapingTermReport) if field.name != "name")
-VERDICTS = ("helpful", "unused", "adverse", NOT_MEASURED)
+VERDICTS = ("helpful", ABSORBED, "unused", "adverse", NOT_MEASURED)
 
 
 @dataclass(frozen=True)
 class ShapingReport:
-    """The shaping report: one row per auxiliary component, and ``pi_o``'s own return on ``r_o``."""
+    """
+    The shaping report: one row per auxiliary component, ``pi_o``'s own return on ``r_o``, and the step at which
+    ``pi_o``'s own acting first reached the goal (NaN: never, or not scheduled), from which a term is ``absorbed``.
+    """
 
     target_return: float
     rows: tuple[ShapingTermReport, ...]
+    target_first_goal: float = math.nan
 
     def __str__(self) -> str:
         header = (
@@ -82,17 +98,23 @@ class ShapingReport:
             "acting",
             "acting lead (t)",
             "guidance",
+            "goals (before pi_o)",
             "lambda",
             "similarity",
             "verdict",
         )
-        lines = [f"Shaping report (pi_o's return on r_o: {self.target_return:.1f})", " | ".join(header)]
+        first_goal = (
+            "" if math.isnan(self.target_first_goal) else f"; its first goal at step {self.target_first_goal:.0f}"
+        )
+        lines = [f"Shaping report (pi_o's return on r_o: {self.target_return:.1f}{first_goal})", " | ".join(header)]
         for row in self.rows:
             cells = [
                 row.name,
                 *(f"{value:.2f}" for value in (row.return_on_r_o, row.preferred, row.acting_share)),
                 "nan" if math.isnan(row.acting_lead) else f"{row.acting_lead:+.2f} ({row.acting_lead_t:+.1f})",
-                *(f"{value:.2f}" for value in (row.guide_share, row.mean_lambda)),
+                f"{row.guide_share:.2f}",
+                "nan" if math.isnan(row.goal_share) else f"{row.goal_share:.2f} ({row.goals_before_target:.0f})",
+                f"{row.mean_lambda:.2f}",
                 f"{row.similarity:+.2f}",
                 row.verdict,
             ]
@@ -107,12 +129,14 @@ def verdict(
     return_on_r_o: float = math.nan,
     target_return: float = math.nan,
     acting_lead_t: float = math.nan,
+    goals_before_target: float = math.nan,
+    target_reached_goal: bool = False,
 ) -> str:
     """
-    ``"adverse"``, ``"helpful"`` or ``"unused"``, by the thresholds above; ``"not measured"`` where training measured
-    nothing of the term: no preference, similarity or acting lead, and no guide share above 0 (with no guided pull it
-    is 0 by construction). The returns on ``r_o`` alone refine a verdict, they do not make one: an untrained policy's
-    return says nothing of what its term does.
+    ``"adverse"``, ``"helpful"``, ``"absorbed"`` or ``"unused"``, by the thresholds above; ``"not measured"`` where
+    training measured nothing of the term: no preference, similarity or acting lead, and no guide share above 0 (with
+    no guided pull it is 0 by construction). The returns on ``r_o`` alone refine a verdict, they do not make one: an
+    untrained policy's return says nothing of what its term does.
 
     NaN similarity is not adverse; NaN returns (not evaluated) leave the similarity to decide; a NaN lead (not
     scheduled) is no evidence either way.
@@ -120,6 +144,8 @@ def verdict(
     measured = [value for value in (preferred, similarity, acting_lead_t) if not math.isnan(value)]
     if not measured and not guide_share > 0:  # False on NaN
         return NOT_MEASURED
+    if goals_before_target >= TEACHING_GOALS:  # False on NaN: its policy reached the goal first, repeatedly
+        return ABSORBED if target_reached_goal else "helpful"
     scores_as_pi_o = return_on_r_o >= target_return - RETURN_TOLERANCE * abs(target_return)  # False on NaN
     if similarity <= ADVERSE_SIMILARITY and not scores_as_pi_o:
         return "adverse"
@@ -143,12 +169,16 @@ def shaping_report(model: OffPolicyAlgorithm, component_returns: dict[str, float
     returns = component_returns or {}
     n_aux = model.n_auxiliary
     if n_aux == 0:  # SAC: no shaping term to report on
-        return ShapingReport(float(returns.get("target", math.nan)), ())
+        return ShapingReport(float(returns.get("target", math.nan)), ())  # (no schedule either)
     nan = np.full(n_aux, np.nan)
     stats = model.fusion_stats
     schedule = model.behaviour_schedule
     acting = schedule.acting_shares()[:-1] if schedule is not None else np.zeros(n_aux)
     lead, lead_t = schedule.advantages.lead_over_target() if schedule is not None else (nan, nan)
+    goals = schedule.successes if schedule is not None else None
+    goal_shares = goals.shares()[:-1] if goals is not None else nan
+    goals_before = goals.before_target[:-1].astype(float) if goals is not None else nan
+    target_first_goal = float(goals.first_step[-1]) if goals is not None else math.nan
     guidance = stats.get("guide_share", nan if model.transfer.guided_pull else np.zeros(n_aux))
     preferred = stats.get("preferred", nan)
     similarity = stats.get("similarity", nan)
@@ -167,9 +197,20 @@ def shaping_report(model: OffPolicyAlgorithm, component_returns: dict[str, float
                 acting_lead=float(lead[i]),
                 acting_lead_t=row_lead_t,
                 guide_share=row_guidance,
+                goal_share=float(goal_shares[i]),
+                goals_before_target=float(goals_before[i]),
                 mean_lambda=float(stats.get("lambda", nan)[i]),
                 similarity=row_similarity,
-                verdict=verdict(row_preferred, row_guidance, row_similarity, row_return, target_return, row_lead_t),
+                verdict=verdict(
+                    row_preferred,
+                    row_guidance,
+                    row_similarity,
+                    row_return,
+                    target_return,
+                    row_lead_t,
+                    float(goals_before[i]),
+                    not math.isnan(target_first_goal),
+                ),
             )
         )
-    return ShapingReport(target_return, tuple(rows))
+    return ShapingReport(target_return, tuple(rows), target_first_goal)

@@ -324,6 +324,7 @@ class BehaviourSchedule:
         self.anneal_fraction, self.greedy_fraction = config.anneal_fraction, config.greedy_fraction
         self.rng = np.random.default_rng(seed)
         self.advantages = SegmentAdvantages(n_auxiliary + 1, discount)
+        self.successes = Successes(n_auxiliary + 1)
         self.start_segments(n_envs)
         self.acting_steps = np.zeros(n_auxiliary + 1, dtype=np.int64)  # per component, since training started
         self._acting_steps_at_last_pop = np.zeros(n_auxiliary + 1, dtype=np.int64)
@@ -375,8 +376,22 @@ class BehaviourSchedule:
         auxiliary_steps = self.auxiliary_segment_length or np.iinfo(np.int64).max
         self.steps_left[envs] = np.where(chosen == self.n_auxiliary, self.segment_length, auxiliary_steps)
 
-    def record_step(self, rewards: np.ndarray, dones: np.ndarray) -> None:
-        """Count one step of every sub-env, with its reward ``r_o``; an episode's end also ends its segment."""
+    def __setstate__(self, state: dict) -> None:
+        # A schedule pickled before it counted successes (e3d1702 and earlier) starts counting them on load.
+        state.setdefault("successes", Successes(len(state["acting_steps"])))
+        self.__dict__.update(state)
+
+    def record_step(
+        self, rewards: np.ndarray, dones: np.ndarray, succeeded: np.ndarray | None = None, num_timesteps: int = 0
+    ) -> None:
+        """
+        Count one step of every sub-env, with its reward ``r_o``; an episode's end also ends its segment.
+
+        :param succeeded: which sub-envs' episodes ended at a terminal state with ``r_o > 0`` at this step
+        :param num_timesteps: the step count at this step, for each component's first success
+        """
+        if succeeded is not None:
+            self.successes.record(self.acting[succeeded], num_timesteps)
         np.add.at(self.acting_steps, self.acting, 1)
         self.advantages.add_rewards(rewards)
         ended = np.flatnonzero(dones)
@@ -458,6 +473,35 @@ class SegmentAdvantages:
             t_statistic = lead / standard_error
         enough = (self.count[:-1] >= 2) & (self.count[-1] >= 2)
         return np.where(enough, lead, np.nan), np.where(enough, t_statistic, np.nan)
+
+
+class Successes:
+    """
+    Which component's acting ended episodes at the goal: terminal steps with ``r_o > 0``, counted per component.
+
+    A term whose policy reached the goal before ``pi_o`` did put those transitions into the replay that ``pi_o``
+    learns from: what the shaping report credits as teaching, even after ``pi_o`` has learnt it (``absorbed``).
+
+    :param n_components: ``C``, ``pi_o`` last
+    """
+
+    def __init__(self, n_components: int):
+        self.count = np.zeros(n_components, dtype=np.int64)  # since training started
+        self.before_target = np.zeros(n_components, dtype=np.int64)  # up to the step of pi_o's first success
+        self.first_step = np.full(n_components, np.nan)  # num_timesteps of each component's first success
+
+    def record(self, components: np.ndarray, num_timesteps: int) -> None:
+        """The components that acted the steps that just succeeded, one entry per success."""
+        if np.isnan(self.first_step[-1]):
+            np.add.at(self.before_target, components, 1)
+        np.add.at(self.count, components, 1)
+        first = np.isnan(self.first_step[components])
+        self.first_step[components[first]] = num_timesteps
+
+    def shares(self) -> np.ndarray:
+        """Each component's share of all successes ``[C]``; NaN before the first (no evidence either way)."""
+        total = self.count.sum()
+        return self.count / total if total > 0 else np.full(len(self.count), np.nan)
 
 
 def shares_of(counts: np.ndarray) -> np.ndarray:
