@@ -146,3 +146,20 @@ def test_mrf_learns_on_a_generated_task(actions):
     model = MRF("MlpPolicy", env, learning_starts=50, policy_kwargs=dict(net_arch=[16]), seed=0).learn(300)
     assert model.shaping_names == env.unwrapped.shaping_names
     assert len(model.shaping_report().rows) == len(env.unwrapped.term_kinds)
+
+
+def test_the_generated_tasks_benchmark_writes_the_confusion_matrix_and_the_transfer_table(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).parent.parent / "benchmarks" / "shaping_tasks.py"
+    argv = ["--task-seeds", "1", "--actions", "discrete", "--steps", "1200", "--eval-freq", "600", "--jobs", "1"]
+    subprocess.run([sys.executable, str(script), *argv, "--out", str(tmp_path)], check=True, capture_output=True)
+    summary = (tmp_path / "summary.md").read_text().splitlines()
+    assert summary[0] == "| kind | helpful | absorbed | unused | adverse | not measured |"
+    kinds = ShapingTask(1, "discrete").term_kinds
+    counts = [line.strip("| ").split(" | ")[1:] for line in summary[2:6]]
+    assert sum(int(cell) for cells in counts for cell in cells) == len(kinds)  # one verdict per term
+    assert summary[-1].startswith("| discrete 1 | " + ", ".join(kinds) + " | ")
+    assert "commit:" in (tmp_path / "versions.txt").read_text()
