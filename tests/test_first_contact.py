@@ -119,6 +119,15 @@ def test_sacs_actor_options_are_refused_with_the_reason(option, env_id):
     )
 
 
+@pytest.mark.parametrize("env_id", ["RandomWalk-v0", "Pendulum-v1"])
+def test_sacs_use_sde_is_refused_with_the_reason(env_id):
+    with pytest.raises(ValueError) as error:
+        MRF("MlpPolicy", env_id, use_sde=True)
+    assert str(error.value).startswith(
+        "use_sde=True asks for SAC's gSDE exploration, which MRF's policies do not have: remove it"
+    )
+
+
 def test_action_noise_on_discrete_actions_is_refused_not_ignored():
     from stable_baselines3.common.noise import NormalActionNoise
 

@@ -99,6 +99,8 @@ NON_DEFAULTS: dict[str, Any] = dict(
 )
 # Not attributes of a saved model: what to learn from, evaluate on and where (SB3 does not save the device either).
 NOT_SAVED = {"policy", "env", "device", "_init_setup_model"}
+# SAC's parameters that MRF refuses whatever their value but SAC's default (its policies have no gSDE)
+ONLY_DEFAULT = {"use_sde"}
 # The attribute that holds a parameter, where SB3 names it otherwise.
 ATTRIBUTE = {"stats_window_size": "_stats_window_size"}
 
@@ -111,7 +113,7 @@ def comparable(value: Any) -> Any:
 def test_every_constructor_parameter_survives_save_and_load(tmp_path):
     parameters = set(inspect.signature(MRF.__init__).parameters) - {"self"}
     # A new parameter fails here until it is given a non-default value above, and so is checked below
-    assert parameters - NOT_SAVED == set(NON_DEFAULTS) | {"tensorboard_log"}
+    assert parameters - NOT_SAVED - ONLY_DEFAULT == set(NON_DEFAULTS) | {"tensorboard_log"}
 
     model = MRF("MlpPolicy", make_pendulum(), tensorboard_log=str(tmp_path / "tb"), **NON_DEFAULTS)
     model.learn(60)  # the options work together
@@ -124,7 +126,7 @@ def test_every_constructor_parameter_survives_save_and_load(tmp_path):
         value = getattr(NON_DEFAULTS["transfer"], field.name)
         assert value != getattr(paper, field.name) or value != getattr(guided, field.name), field.name
 
-    for name in sorted(parameters - NOT_SAVED):
+    for name in sorted(parameters - NOT_SAVED - ONLY_DEFAULT):
         attribute = ATTRIBUTE.get(name, name)
         expected = comparable(getattr(model, attribute))
         assert comparable(getattr(loaded, attribute)) == expected, name

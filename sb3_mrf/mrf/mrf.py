@@ -108,6 +108,7 @@ class MRF(OffPolicyAlgorithm):
     :param target_update_interval: update the target critics every ``target_update_interval`` gradient steps
     :param target_entropy: target entropy of every component's temperature; ``"auto"`` is ``-dim(A)`` for Box
         actions and ``0.5 log |A|`` for Discrete ones
+    :param use_sde: only False: MRF's policies have no gSDE (SAC's option, refused here with that reason)
     :param reg_coef: weight of the similarity regulariser of Eq. 5 in the lambda calculator's loss;
         0 is the paper's "basic MRF"
     :param kl_coef: weight of Eq. 8's KL term, under ``TransferConfig(objective="bound")`` (the paper's form); 1 is
@@ -162,6 +163,7 @@ class MRF(OffPolicyAlgorithm):
         ent_coef: str | float = "auto",
         target_update_interval: int = 1,
         target_entropy: str | float = "auto",
+        use_sde: bool = False,
         reg_coef: float = 1.0,
         kl_coef: float = 1.0,
         fusion: str = "q",
@@ -176,6 +178,12 @@ class MRF(OffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
+        if use_sde:
+            raise ValueError(
+                "use_sde=True asks for SAC's gSDE exploration, which MRF's policies do not have: remove it (a zoo "
+                "entry copied from SAC's too). MRF explores through its entropy (ent_coef, target_entropy), and on Box "
+                "actions through action_noise."
+            )
         if fusion not in FUSIONS:
             raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
         if not (math.isfinite(reg_coef) and reg_coef >= 0):
