@@ -761,7 +761,8 @@ class MRF(OffPolicyAlgorithm):
                 policy_loss = self._auxiliary_policy_loss(soft_values)
                 losses["actor_loss"].append(policy_loss.item())
                 step_diagnostics: dict[str, th.Tensor] = {}
-                distils = self._distils_at(self._n_updates + gradient_step)
+                update = self._n_updates + gradient_step
+                distils = self._distils_at(update)
                 if distils:
                     # 3-4. Eq. 8 for pi_o and Eq. 5 for the lambda calculator. Under objective="sac" they read
                     # detached policy outputs, so that they step the lambda calculator and move no policy.
@@ -773,7 +774,9 @@ class MRF(OffPolicyAlgorithm):
                     losses["similarity_loss"].append(regulariser.item())
                 # Transfer (beyond the paper): the critic-guided pull towards the auxiliary that Q_o rates best.
                 guidance_loss = self._guidance(features, outputs, step_diagnostics) if self.n_auxiliary > 0 else None
-                if distils and "preferred" not in step_diagnostics:  # the guide measures it where it pulls
+                # The report's preference share, which the guide measures where it pulls; else on diagnostic steps
+                on_diagnostic_step = self.n_auxiliary > 0 and update % self.transfer.diagnostic_interval == 0
+                if on_diagnostic_step and "preferred" not in step_diagnostics:
                     ratings = self.rate_component_actions(features, outputs)  # [C, B]
                     step_diagnostics["preferred"] = preferred_auxiliaries(ratings).float().mean(dim=1)
                 if guidance_loss is not None:
