@@ -1,17 +1,25 @@
-"""MRF's default on generated shaping tasks whose terms' kinds are known (``ShapingTask-v0``): the shaping report's
-verdicts against the kinds, and whether ``pi_o`` reaches the goal where an auxiliary policy does.
+"""MRF's default on generated shaping tasks whose terms' kinds are known (``ShapingTask-v0``), beside the baselines a
+user with those terms would run: the shaping report's verdicts against the kinds, and when each method's policy
+reaches the goal.
 
-Each run trains MRF's default on one task (``--task-seeds`` x ``--actions``) and evaluates every component's policy
-on ``r_o`` every ``--eval-freq`` steps (one deterministic episode: the task and the policies are deterministic). The
-evaluations only log, outside ``num_timesteps``. It writes, per run, ``runs/<actions>_<task seed>.json`` (the kinds,
-the final report's rows, and every evaluation), and for the whole folder ``summary.md``:
+Methods (``--methods``), each SAC inside MRF's own networks and update where it is not MRF, on both action spaces:
 
-- the confusion matrix of kinds against verdicts;
-- per run, the step at which the first auxiliary policy reached the goal in an evaluation, the step at which
-  ``pi_o`` did, and ``pi_o``'s final return against its best auxiliary's (issue 48's targets).
+- ``mrf``: MRF's default with every term;
+- ``sac``: SAC on ``r_o`` alone (MRF with ``n = 0``);
+- ``oracle``: SAC on ``r_o + f_i``, one run per term ``i``; the best ``i`` is picked afterwards by its final return on
+  ``r_o`` (earlier goal first on a tie): what a user who already knew which term helps would run.
+
+Each run evaluates its policies on ``r_o`` every ``--eval-freq`` steps (one deterministic episode: the task and the
+policies are deterministic). The evaluations only log, outside ``num_timesteps``. It writes
+``runs/<method>_<actions>_<task seed>[_term<i>].json`` and, for the whole folder, ``summary.md``:
+
+- the confusion matrix of kinds against the report's verdicts (``mrf``);
+- per task, the kinds and verdicts, the step at which the first auxiliary policy reached the goal in an evaluation,
+  and, per method, the step of its first goal and its final return;
+- per method, on how many tasks its policy ends at the goal.
 
     OMP_NUM_THREADS=1 python benchmarks/shaping_tasks.py --task-seeds 0-9 --actions box discrete --steps 20000 \\
-        --jobs 2 --out results/shaping_tasks_dev
+        --methods mrf sac oracle --jobs 2 --out results/shaping_tasks_dev
 """
 
 import argparse
@@ -26,6 +34,7 @@ from typing import Any
 
 # A return above this on r_o reached the goal: the goal pays +100, and no episode costs more than 10 in steps.
 REACHED = 50.0
+METHODS = ("mrf", "sac", "oracle")
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -34,17 +43,34 @@ def parse_seeds(text: str) -> list[int]:
     return list(range(int(first), int(last or first) + 1))
 
 
-def train_one(task_seed: int, actions: str, steps: int, eval_freq: int, seed: int) -> dict[str, Any]:
-    """One run of MRF's default on one generated task: its kinds, its evaluations and its final report."""
+def run_name(method: str, task_seed: int, actions: str, term: int | None) -> str:
+    """A run's file name; its arguments are a job's, in ``train_one``'s order."""
+    return f"{method}_{actions}_{task_seed}" + ("" if term is None else f"_term{term}")
+
+
+def train_one(
+    method: str, task_seed: int, actions: str, term: int | None, steps: int, eval_freq: int, seed: int
+) -> dict[str, Any]:
+    """One run on one generated task: its kinds, its evaluations and, for MRF, its final report."""
+    import gymnasium as gym
     import torch as th
     from stable_baselines3.common.callbacks import BaseCallback
 
     from sb3_mrf import MRF
     from sb3_mrf.envs.shaping_tasks import make_shaping_task
     from sb3_mrf.evaluation import evaluate_components
+    from sb3_mrf.wrappers import SHAPING_INFO_KEY, EmptyShapingWrapper
+
+    class OneTermInTheReward(gym.Wrapper):
+        """``r_o + f_term`` as the reward: the oracle single term's SAC."""
+
+        def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            return obs, reward + float(info[SHAPING_INFO_KEY][term]), terminated, truncated, info
 
     th.set_num_threads(1)
-    env, eval_env = make_shaping_task(task_seed, actions), make_shaping_task(task_seed, actions)
+    task, eval_env = make_shaping_task(task_seed, actions), make_shaping_task(task_seed, actions)
+    env = task if method == "mrf" else EmptyShapingWrapper(OneTermInTheReward(task) if method == "oracle" else task)
     evaluations: list[dict[str, Any]] = []
 
     class Evaluations(BaseCallback):
@@ -59,21 +85,25 @@ def train_one(task_seed: int, actions: str, steps: int, eval_freq: int, seed: in
     model = MRF("MlpPolicy", env, policy_kwargs=dict(net_arch=[64, 64]), learning_starts=1000, seed=seed)
     start = time.perf_counter()
     model.learn(steps, callback=Evaluations())
-    model.component_returns = {name: evaluations[-1][name] for name in model.component_names}
-    report = model.shaping_report()
-    return {
+    run = {
+        "method": method,
         "task_seed": task_seed,
         "actions": actions,
+        "term": term,
         "seed": seed,
         "steps": model.num_timesteps,
         "seconds": time.perf_counter() - start,
+        "kinds": list(task.unwrapped.term_kinds),
         "names": list(model.auxiliary_names),
-        "kinds": list(env.unwrapped.term_kinds),
-        "target_first_goal": report.target_first_goal,
-        "report": [{key: getattr(row, key) for key in row.__dataclass_fields__} for row in report.rows],
-        "printed": str(report),
         "evaluations": evaluations,
     }
+    if method == "mrf":
+        model.component_returns = {name: evaluations[-1][name] for name in model.component_names}
+        report = model.shaping_report()
+        run["target_first_goal"] = report.target_first_goal
+        run["report"] = [{key: getattr(row, key) for key in row.__dataclass_fields__} for row in report.rows]
+        run["printed"] = str(report)
+    return run
 
 
 def first_reach(evaluations: list[dict[str, Any]], names: list[str]) -> float:
@@ -84,35 +114,73 @@ def first_reach(evaluations: list[dict[str, Any]], names: list[str]) -> float:
     return float("nan")
 
 
+def outcome(run: dict[str, Any]) -> tuple[float, float]:
+    """``pi_o``'s first goal step and final return on ``r_o``."""
+    return first_reach(run["evaluations"], ["target"]), run["evaluations"][-1]["target"]
+
+
+def best_oracle(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The single-term run with the best final return on ``r_o``, the earlier first goal on a tie."""
+
+    def key(run: dict[str, Any]) -> tuple[float, float]:
+        first_goal, final = outcome(run)
+        return final, -(first_goal if first_goal == first_goal else float("inf"))  # NaN: never, last
+
+    return max(runs, key=key)
+
+
 def summarise(runs: list[dict[str, Any]]) -> str:
-    """The confusion matrix of kinds against verdicts, and the transfer table, as markdown."""
+    """The confusion matrix, the per-task table and the per-method totals, as markdown."""
     from sb3_mrf.envs.shaping_tasks import KINDS
     from sb3_mrf.mrf.report import VERDICTS
 
+    by_task: dict[tuple[str, int], dict[str, Any]] = {}
+    for run in runs:
+        task = by_task.setdefault((run["actions"], run["task_seed"]), {"oracle": []})
+        if run["method"] == "oracle":
+            task["oracle"].append(run)
+        else:
+            task[run["method"]] = run
+    mrf_runs = [task["mrf"] for task in by_task.values() if "mrf" in task]
     confusion = Counter(
-        (kind, row["verdict"]) for run in runs for kind, row in zip(run["kinds"], run["report"], strict=True)
+        (kind, row["verdict"]) for run in mrf_runs for kind, row in zip(run["kinds"], run["report"], strict=True)
     )
     lines = ["| kind | " + " | ".join(VERDICTS) + " |", "| --- |" + " --- |" * len(VERDICTS)]
     for kind in KINDS:
         lines.append(f"| {kind} | " + " | ".join(str(confusion[(kind, verdict)]) for verdict in VERDICTS) + " |")
     lines += [
         "",
-        "| task | kinds | verdicts | first auxiliary goal | pi_o's first goal | pi_o final | best aux final |",
+        "| task | kinds | verdicts | first auxiliary goal | MRF: first goal, final | SAC on r_o "
+        "| oracle term: kind, first goal, final |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
-    lines.append("| --- | --- | --- | --- | --- | --- | --- |")
-    for run in sorted(runs, key=lambda run: (run["actions"], run["task_seed"])):
-        final = run["evaluations"][-1]
-        best_aux = max(final[name] for name in run["names"])
-        cells = [
-            f"{run['actions']} {run['task_seed']}",
-            ", ".join(run["kinds"]),
-            ", ".join(row["verdict"] for row in run["report"]),
-            f"{first_reach(run['evaluations'], run['names']):.0f}",
-            f"{first_reach(run['evaluations'], ['target']):.0f}",
-            f"{final['target']:.1f}",
-            f"{best_aux:.1f}",
-        ]
+    at_goal: Counter = Counter()
+    for (actions, task_seed), task in sorted(by_task.items()):
+        cells = [f"{actions} {task_seed}"]
+        mrf = task.get("mrf")
+        cells.append(", ".join(mrf["kinds"]) if mrf else "")
+        cells.append(", ".join(row["verdict"] for row in mrf["report"]) if mrf else "")
+        cells.append(f"{first_reach(mrf['evaluations'], mrf['names']):.0f}" if mrf else "")
+        for method in ("mrf", "sac"):
+            if method in task:
+                first_goal, final = outcome(task[method])
+                cells.append(f"{first_goal:.0f}, {final:.1f}")
+                at_goal[method] += final >= REACHED
+            else:
+                cells.append("")
+        if task["oracle"]:
+            best = best_oracle(task["oracle"])
+            first_goal, final = outcome(best)
+            cells.append(f"{best['kinds'][best['term']]}, {first_goal:.0f}, {final:.1f}")
+            at_goal["oracle"] += final >= REACHED
+        else:
+            cells.append("")
         lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "| method | tasks | ends at the goal |", "| --- | --- | --- |"]
+    for method in METHODS:
+        tasks = sum(1 for task in by_task.values() if (task["oracle"] if method == "oracle" else method in task))
+        if tasks:
+            lines.append(f"| {method} | {tasks} | {at_goal[method]} |")
     return "\n".join(lines) + "\n"
 
 
@@ -120,30 +188,41 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--task-seeds", default="0-9", help="task seeds, e.g. 0-9 (development) or 50-99 (held out)")
     parser.add_argument("--actions", nargs="+", default=["box", "discrete"], choices=["box", "discrete"])
+    parser.add_argument("--methods", nargs="+", default=["mrf"], choices=METHODS)
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--eval-freq", type=int, default=1_000)
-    parser.add_argument("--seed", type=int, default=0, help="MRF's seed (the task seed draws the task)")
+    parser.add_argument("--seed", type=int, default=0, help="the learners' seed (the task seed draws the task)")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", required=True)
     args = parser.parse_args(argv)
-    os.makedirs(os.path.join(args.out, "runs"), exist_ok=True)
+    from sb3_mrf.envs.shaping_tasks import ShapingTask
+
+    runs_dir = os.path.join(args.out, "runs")
+    os.makedirs(runs_dir, exist_ok=True)
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
-    with open(os.path.join(args.out, "versions.txt"), "w") as f:
+    with open(os.path.join(args.out, "versions.txt"), "a") as f:  # one line per command that added runs
         f.write(f"command: python benchmarks/shaping_tasks.py {' '.join(argv or sys.argv[1:])}\ncommit: {commit}\n")
-    jobs = [(seed, actions) for actions in args.actions for seed in parse_seeds(args.task_seeds)]
-    runs = []
+    jobs = []
+    for actions in args.actions:
+        for task_seed in parse_seeds(args.task_seeds):
+            n_terms = len(ShapingTask(task_seed, actions).term_kinds)
+            for method in args.methods:
+                jobs += [
+                    (method, task_seed, actions, term) for term in (range(n_terms) if method == "oracle" else [None])
+                ]
     with ProcessPoolExecutor(args.jobs) as pool:
         futures = {
-            pool.submit(train_one, seed, actions, args.steps, args.eval_freq, args.seed): (seed, actions)
-            for seed, actions in jobs
-            if not os.path.exists(os.path.join(args.out, "runs", f"{actions}_{seed}.json"))
+            pool.submit(train_one, *job, args.steps, args.eval_freq, args.seed): job
+            for job in jobs
+            if not os.path.exists(os.path.join(runs_dir, run_name(*job) + ".json"))
         }
-        for future, (seed, actions) in futures.items():
-            run = future.result()
-            with open(os.path.join(args.out, "runs", f"{actions}_{seed}.json"), "w") as f:
+        for future, job in futures.items():
+            run = {**future.result(), "commit": commit}
+            with open(os.path.join(runs_dir, run_name(*job) + ".json"), "w") as f:
                 json.dump(run, f, indent=1, default=float)
-    for seed, actions in jobs:
-        with open(os.path.join(args.out, "runs", f"{actions}_{seed}.json")) as f:
+    runs = []
+    for name in sorted(os.listdir(runs_dir)):
+        with open(os.path.join(runs_dir, name)) as f:
             runs.append(json.load(f))
     summary = summarise(runs)
     with open(os.path.join(args.out, "summary.md"), "w") as f:

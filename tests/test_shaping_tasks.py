@@ -154,12 +154,20 @@ def test_the_generated_tasks_benchmark_writes_the_confusion_matrix_and_the_trans
     from pathlib import Path
 
     script = Path(__file__).parent.parent / "benchmarks" / "shaping_tasks.py"
-    argv = ["--task-seeds", "1", "--actions", "discrete", "--steps", "1200", "--eval-freq", "600", "--jobs", "1"]
+    argv = ["--task-seeds", "1", "--actions", "discrete", "--steps", "1200", "--eval-freq", "600", "--jobs", "2"]
+    argv += ["--methods", "mrf", "sac", "oracle"]
     subprocess.run([sys.executable, str(script), *argv, "--out", str(tmp_path)], check=True, capture_output=True)
     summary = (tmp_path / "summary.md").read_text().splitlines()
     assert summary[0] == "| kind | helpful | absorbed | unused | adverse | not measured |"
     kinds = ShapingTask(1, "discrete").term_kinds
     counts = [line.strip("| ").split(" | ")[1:] for line in summary[2:6]]
     assert sum(int(cell) for cells in counts for cell in cells) == len(kinds)  # one verdict per term
-    assert summary[-1].startswith("| discrete 1 | " + ", ".join(kinds) + " | ")
+    assert summary[9].startswith("| discrete 1 | " + ", ".join(kinds) + " | ")
+    assert summary[-3:] == ["| mrf | 1 | 0 |", "| sac | 1 | 0 |", "| oracle | 1 | 1 |"]  # the helpful term's SAC
+    runs = sorted(path.name for path in (tmp_path / "runs").iterdir())
+    assert runs == [
+        "mrf_discrete_1.json",
+        *(f"oracle_discrete_1_term{i}.json" for i in range(3)),
+        "sac_discrete_1.json",
+    ]
     assert "commit:" in (tmp_path / "versions.txt").read_text()
