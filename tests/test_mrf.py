@@ -583,9 +583,9 @@ def test_target_temperature_stays_bounded_and_pendulum_is_learned_with_shaping()
         seed=0,
         policy_kwargs=dict(net_arch=[64, 64]),
     )
-    # At 8k steps pi_o still lost 3 of 10 episodes (about -950 each; mean -390 to -396 on two eval seeds), at
-    # 10k none (mean -132 to -167)
-    model.learn(10_000)
+    # With the evaluated guide (e3d1702), pi_o still lost 3 of 10 episodes at 8k steps and none at 10k. Without it
+    # (the default since), it loses 3 of 10 at 10k (about -1180 each; mean -461) and none at 12k (mean -166).
+    model.learn(12_000)
     target_temperature = float(model._ent_coefs()[-1])
     eval_env = Monitor(gym.make("Pendulum-v1"))
     eval_env.reset(seed=0)
