@@ -641,9 +641,10 @@ class MRF(OffPolicyAlgorithm):
     ) -> th.Tensor | None:
         """
         The critic-guided pull on ``pi_o`` (``guided_distillation_loss``), and its diagnostics added to
-        ``diagnostics``; None where ``TransferConfig.guide_coef`` is 0 (the paper's form), which computes none of it.
+        ``diagnostics``; None where ``TransferConfig.guide_coef`` is 0 (the paper's form) or there is no auxiliary to
+        follow, which computes none of it.
         """
-        if not self.transfer.guided_pull:
+        if not self.transfer.guided_pull or self.n_auxiliary == 0:
             return None
         guidance = critic_guidance(self.rate_component_actions(features, outputs), self.transfer.guide_coef)
         diagnostics.update(guidance_diagnostics(guidance, self.n_auxiliary))
@@ -773,7 +774,7 @@ class MRF(OffPolicyAlgorithm):
                     losses["distillation_loss"].append(bound.item())
                     losses["similarity_loss"].append(regulariser.item())
                 # Transfer (beyond the paper): the critic-guided pull towards the auxiliary that Q_o rates best.
-                guidance_loss = self._guidance(features, outputs, step_diagnostics) if self.n_auxiliary > 0 else None
+                guidance_loss = self._guidance(features, outputs, step_diagnostics)
                 # The report's preference share, which the guide measures where it pulls; else on diagnostic steps
                 on_diagnostic_step = self.n_auxiliary > 0 and update % self.transfer.diagnostic_interval == 0
                 if on_diagnostic_step and "preferred" not in step_diagnostics:

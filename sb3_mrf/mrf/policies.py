@@ -29,7 +29,6 @@ from stable_baselines3.common.torch_layers import (
     get_actor_critic_arch,
 )
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
-from stable_baselines3.common.utils import get_device
 from torch import nn
 
 
@@ -669,18 +668,13 @@ class TargetActor:
         self.policy.actor.train(mode)
 
     def save(self, path: str | pathlib.Path) -> None:
-        """Save the policy this view reads (every component's networks), to be loaded by ``TargetActor.load``."""
-        data = self.policy._get_constructor_parameters()
-        th.save({"policy_class": type(self.policy), "data": data, "state_dict": self.policy.state_dict()}, path)
+        """Save the policy this view reads (every component's networks): SB3's ``BasePolicy.save``."""
+        self.policy.save(str(path))
 
     @classmethod
     def load(cls, path: str | pathlib.Path, device: th.device | str = "auto") -> "TargetActor":
-        """The ``pi_o`` of a policy saved by ``TargetActor.save``."""
-        device = get_device(device)
-        saved = th.load(path, map_location=device, weights_only=False)
-        policy = saved["policy_class"](**saved["data"])
-        policy.load_state_dict(saved["state_dict"])
-        return cls(policy.to(device))
+        """The ``pi_o`` of a policy saved by ``TargetActor.save`` (its constructor data names its extractor)."""
+        return cls(MRFPolicy.load(str(path), device=device))
 
 
 class CnnPolicy(MRFPolicy):
