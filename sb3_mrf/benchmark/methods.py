@@ -9,9 +9,10 @@ import copy
 import os
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal
 
+from sb3_mrf.mrf.transfer import TransferConfig
 from sb3_mrf.zoo import config_path
 
 
@@ -127,9 +128,11 @@ def papers_mrf(fusion: str, reg_coef: float | None = None, **hyperparams: Any) -
     return mrf_entry(build)
 
 
-# TransferConfig.paper()'s fields: a transfer dict overrides MRF's default (the guided set), so the paper's form with
-# one mechanism added names every field in which it departs from the default
-PAPERS_TRANSFER = {"objective": "bound", "guide_coef": 0.0, "behaviour": "target", "episode_return_bound": False}
+# The fields in which TransferConfig.paper() departs from MRF's default: a transfer dict overrides the default, so the
+# paper's form with one mechanism added names each of them
+PAPERS_TRANSFER = {
+    name: value for name, value in asdict(TransferConfig.paper()).items() if value != getattr(TransferConfig(), name)
+}
 
 
 def paper_form_with(**transfer: Any) -> Recipe:
