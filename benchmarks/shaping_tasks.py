@@ -49,7 +49,14 @@ def run_name(method: str, task_seed: int, actions: str, term: int | None) -> str
 
 
 def train_one(
-    method: str, task_seed: int, actions: str, term: int | None, steps: int, eval_freq: int, seed: int
+    method: str,
+    task_seed: int,
+    actions: str,
+    term: int | None,
+    steps: int,
+    eval_freq: int,
+    seed: int,
+    transfer: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One run on one generated task: its kinds, its evaluations and, for MRF, its final report."""
     import gymnasium as gym
@@ -82,7 +89,14 @@ def train_one(
                 evaluations.append({"step": self.num_timesteps, **returns})
             return True
 
-    model = MRF("MlpPolicy", env, policy_kwargs=dict(net_arch=[64, 64]), learning_starts=1000, seed=seed)
+    model = MRF(
+        "MlpPolicy",
+        env,
+        policy_kwargs=dict(net_arch=[64, 64]),
+        learning_starts=1000,
+        seed=seed,
+        transfer=transfer or "guided",
+    )
     start = time.perf_counter()
     model.learn(steps, callback=Evaluations())
     run = {
@@ -192,6 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--eval-freq", type=int, default=1_000)
     parser.add_argument("--seed", type=int, default=0, help="the learners' seed (the task seed draws the task)")
+    parser.add_argument(
+        "--transfer", type=json.loads, default=None, help='MRF\'s transfer fields as JSON, e.g. \'{"guide_coef": 0}\''
+    )
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", required=True)
     args = parser.parse_args(argv)
@@ -212,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
                 ]
     with ProcessPoolExecutor(args.jobs) as pool:
         futures = {
-            pool.submit(train_one, *job, args.steps, args.eval_freq, args.seed): job
+            pool.submit(train_one, *job, args.steps, args.eval_freq, args.seed, args.transfer): job
             for job in jobs
             if not os.path.exists(os.path.join(runs_dir, run_name(*job) + ".json"))
         }

@@ -38,7 +38,7 @@ STEP_COST = 0.05  # per step that does not reach the goal: an episode that wande
 # Box: the square [-1, 1]^2, moves of at most BOX_STEP per axis, the goal reached within GOAL_RADIUS.
 BOX_STEP, GOAL_RADIUS, BOX_HORIZON = 0.05, 0.1, 200
 # Discrete: a GRID_SIZE x GRID_SIZE grid, moves up, down, left, right; the goal is one cell.
-GRID_SIZE, GRID_HORIZON = 15, 120
+GRID_SIZE, GRID_HORIZON = 25, 150
 GRID_MOVES = np.array([[0, 1], [0, -1], [-1, 0], [1, 0]])
 # The goal is at least this far from the start, as a fraction of the square's side: a far goal.
 MIN_GOAL_DISTANCE = 0.6

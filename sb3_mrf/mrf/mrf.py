@@ -44,6 +44,7 @@ from sb3_mrf.mrf.policies import (
     MultiInputPolicy,
     TargetActor,
     sample_squashed_gaussian,
+    squashed_gaussian_log_prob,
 )
 from sb3_mrf.mrf.report import ShapingReport, shaping_report
 from sb3_mrf.mrf.transfer import (
@@ -53,6 +54,8 @@ from sb3_mrf.mrf.transfer import (
     guidance_diagnostics,
     guided_distillation_loss,
     preferred_auxiliaries,
+    self_imitation_loss,
+    self_imitation_weight,
     transfer_from_saved_options,
 )
 
@@ -65,6 +68,8 @@ DISCRETE_TARGET_ENTROPY_FRACTION = 0.5
 # Keyword arguments of SAC's policy that MRF's do not take (its actors have no gSDE): refused with that reason.
 SAC_ACTOR_OPTIONS = frozenset({"use_sde", "log_std_init", "use_expln", "clip_mean", "full_std"})
 ORIGINAL_AUXILIARY_NAME = "original"
+# Self-imitation reads stored Box actions through atanh: a sample that saturated tanh in float32 is clipped to this.
+SAVED_ACTION_LIMIT = 1.0 - 1e-3
 TARGET_NAME = "target"
 
 
@@ -636,19 +641,44 @@ class MRF(OffPolicyAlgorithm):
             return False
         return self.transfer.objective == "bound" or update % self.transfer.diagnostic_interval == 0
 
-    def _guidance(
-        self, features: Features, outputs: PolicyOutputs, diagnostics: dict[str, th.Tensor]
-    ) -> th.Tensor | None:
+    def _transfer_losses(
+        self,
+        data: MultiRewardReplayBufferSamples,
+        outputs: PolicyOutputs,
+        ratings: th.Tensor,
+        diagnostics: dict[str, th.Tensor],
+    ) -> dict[str, th.Tensor]:
         """
-        The critic-guided pull on ``pi_o`` (``guided_distillation_loss``), and its diagnostics added to
-        ``diagnostics``; None where ``TransferConfig.guide_coef`` is 0 (the paper's form) or there is no auxiliary to
-        follow, which computes none of it.
+        The transfer's losses on ``pi_o``, by name: the critic-guided pull (``guided_distillation_loss``) and
+        self-imitation (``self_imitation_loss``), each where its ``TransferConfig`` coefficient is above 0 and there
+        is an auxiliary; their diagnostics are added to ``diagnostics``.
+
+        :param ratings: ``Q_o(s, a_c)`` at every component's mode (``rate_component_actions``) ``[C, B]``
         """
-        if not self.transfer.guided_pull or self.n_auxiliary == 0:
-            return None
-        guidance = critic_guidance(self.rate_component_actions(features, outputs), self.transfer.guide_coef)
-        diagnostics.update(guidance_diagnostics(guidance, self.n_auxiliary))
-        return guided_distillation_loss(self.distillation.kl_to_auxiliaries(outputs), guidance)
+        transfer_losses: dict[str, th.Tensor] = {}
+        if self.n_auxiliary == 0:
+            return transfer_losses
+        if self.transfer.guided_pull:
+            guidance = critic_guidance(ratings, self.transfer.guide_coef)
+            diagnostics.update(guidance_diagnostics(guidance, self.n_auxiliary))
+            kl_to_aux = self.distillation.kl_to_auxiliaries(outputs)
+            transfer_losses["guidance_loss"] = guided_distillation_loss(kl_to_aux, guidance)
+        if self.transfer.self_imitates and data.episode_returns is not None:
+            weight = self_imitation_weight(data.episode_returns, ratings[-1], self.transfer.self_imitation_coef)
+            diagnostics["self_imitation_fraction"] = (weight > 0).float().mean()
+            log_likelihood = self._target_log_likelihood(outputs, data.actions)
+            transfer_losses["self_imitation_loss"] = self_imitation_loss(log_likelihood, weight)
+        return transfer_losses
+
+    def _target_log_likelihood(self, outputs: PolicyOutputs, actions: th.Tensor) -> th.Tensor:
+        """
+        ``log pi_o(a|s)`` of stored actions ``[B]``, differentiable in ``pi_o``. Box: the actions are clipped inside
+        ``(-1, 1)`` first, where a sample saturated tanh in float32 (``SAVED_ACTION_LIMIT``).
+        """
+        if self.policy.discrete:
+            return outputs.log_probs[-1].gather(-1, actions.long()).squeeze(-1)
+        pre_tanh = th.atanh(actions.clamp(-SAVED_ACTION_LIMIT, SAVED_ACTION_LIMIT))
+        return squashed_gaussian_log_prob(pre_tanh, outputs.mean[-1], outputs.log_std[-1])
 
     def rate_component_actions(
         self, features: Features, outputs: PolicyOutputs | None = None, critic: ComponentCritics | None = None
@@ -773,16 +803,18 @@ class MRF(OffPolicyAlgorithm):
                     policy_loss = policy_loss + bound + self.reg_coef * regulariser
                     losses["distillation_loss"].append(bound.item())
                     losses["similarity_loss"].append(regulariser.item())
-                # Transfer (beyond the paper): the critic-guided pull towards the auxiliary that Q_o rates best.
-                guidance_loss = self._guidance(features, outputs, step_diagnostics)
-                # The report's preference share, which the guide measures where it pulls; else on diagnostic steps
+                # Transfer (beyond the paper): the critic-guided pull and self-imitation, both judged by Q_o.
                 on_diagnostic_step = self.n_auxiliary > 0 and update % self.transfer.diagnostic_interval == 0
-                if on_diagnostic_step and "preferred" not in step_diagnostics:
+                transfers = self.n_auxiliary > 0 and (self.transfer.guided_pull or self.transfer.self_imitates)
+                if transfers or on_diagnostic_step:
                     ratings = self.rate_component_actions(features, outputs)  # [C, B]
-                    step_diagnostics["preferred"] = preferred_auxiliaries(ratings).float().mean(dim=1)
-                if guidance_loss is not None:
-                    policy_loss = policy_loss + guidance_loss
-                    losses["guidance_loss"].append(guidance_loss.item())
+                    transfer_losses = self._transfer_losses(data, outputs, ratings, step_diagnostics)
+                    for name, loss in transfer_losses.items():
+                        policy_loss = policy_loss + loss
+                        losses[name].append(loss.item())
+                    # The report's preference share, which the guide measures where it pulls.
+                    if "preferred" not in step_diagnostics:
+                        step_diagnostics["preferred"] = preferred_auxiliaries(ratings).float().mean(dim=1)
                 for key, value in step_diagnostics.items():
                     diagnostics[key].append(value.cpu().numpy())
             self._check_finite("policy", policy_loss, data, gradient_step)

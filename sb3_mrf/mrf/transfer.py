@@ -11,7 +11,10 @@ mechanisms under which ``r_o``'s optimum stays the optimum fix this, each a fiel
   policy, so that what it can reach enters the shared replay buffer and ``Q_o`` learns its value (``behaviour``);
 - the episode-return bound (self-imitation, Oh et al. 2018): ``Q_o``'s target is at least the return on ``r_o``
   that a stored episode collected from that step, so a goal that an auxiliary reached is valued at once
-  (``episode_return_bound``).
+  (``episode_return_bound``);
+- self-imitation's policy term (Oh et al. 2018): ``pi_o`` imitates the stored actions of episodes whose return on
+  ``r_o`` from that step beats what ``Q_o`` expects of ``pi_o`` there, whichever policy acted them
+  (``self_imitation_coef``).
 
 Every one of them acts on the training stream alone: none plays an episode outside ``num_timesteps``.
 """
@@ -49,6 +52,9 @@ class TransferConfig:
         (``BehaviourSchedule``), or ``"target"``, ``pi_o`` alone (the paper). ``predict`` always acts with ``pi_o``
     :param episode_return_bound: raise ``Q_o``'s Eq. 6 target to the discounted return on ``r_o`` that the stored
         episode collected from that step, where the episode ended at a terminal state (``MRF._episode_return_bound``)
+    :param self_imitation_coef: the largest weight of self-imitation's pull of ``pi_o`` towards a stored action whose
+        episode's return beats ``Q_o``'s value of ``pi_o``'s own action there (``self_imitation_weight``); 0: none.
+        It reads the stored episodes' returns, so it needs ``episode_return_bound``
     :param segment_length: steps per segment that ``pi_o`` acts, under ``behaviour="scheduled"``
     :param auxiliary_segment_length: steps per segment that an auxiliary acts; None: to the episode's end
     :param initial_share: the auxiliaries' share of the segments at the start of training
@@ -63,6 +69,7 @@ class TransferConfig:
     guide_coef: float = 10.0
     behaviour: str = "scheduled"
     episode_return_bound: bool = True
+    self_imitation_coef: float = 1.0
     segment_length: int = 100
     auxiliary_segment_length: int | None = None
     initial_share: float = 0.5
@@ -89,6 +96,14 @@ class TransferConfig:
             raise ValueError(f"guide_coef must be a finite number >= 0 (0: no guided pull), got {self.guide_coef!r}")
         if not isinstance(self.episode_return_bound, bool | np.bool_):
             raise ValueError(f"episode_return_bound must be True or False, got {self.episode_return_bound!r}")
+        coef = self.self_imitation_coef
+        if not (isinstance(coef, int | float) and np.isfinite(coef) and coef >= 0):
+            raise ValueError(f"self_imitation_coef must be a finite number >= 0 (0: no self-imitation), got {coef!r}")
+        if coef > 0 and not self.episode_return_bound:
+            raise ValueError(
+                "self_imitation_coef > 0 needs episode_return_bound=True: self-imitation reads the stored episodes' "
+                "returns, which the bound records. Set episode_return_bound=True, or self_imitation_coef=0."
+            )
         lengths = {"segment_length": self.segment_length, "auxiliary_segment_length": self.auxiliary_segment_length}
         for name, length in lengths.items():
             optional = name == "auxiliary_segment_length" and length is None  # None: to the episode's end
@@ -124,6 +139,7 @@ class TransferConfig:
                 "guide_coef": 0.0,
                 "behaviour": "target",
                 "episode_return_bound": False,
+                "self_imitation_coef": 0.0,
                 **overrides,
             }
         )
@@ -152,6 +168,11 @@ class TransferConfig:
     def guided_pull(self) -> bool:
         """Whether ``pi_o`` is pulled towards the auxiliary that ``Q_o`` rates best."""
         return self.guide_coef > 0
+
+    @property
+    def self_imitates(self) -> bool:
+        """Whether ``pi_o`` imitates stored actions whose episodes did better than ``Q_o`` expects of it."""
+        return self.self_imitation_coef > 0
 
     @property
     def scheduled(self) -> bool:
@@ -276,6 +297,31 @@ def guidance_diagnostics(guidance: Guidance, n_auxiliary: int) -> dict[str, th.T
 def guide_weight(preference: th.Tensor, coef: float, margin: float) -> th.Tensor:
     """``beta = coef * clip((p - margin) / margin, 0, 1)``: 0 up to the margin, ``coef`` from twice the margin."""
     return coef * ((preference - margin) / max(margin, 1e-6)).clamp(0.0, 1.0)
+
+
+def self_imitation_weight(
+    episode_returns: th.Tensor, own_values: th.Tensor, coef: float, margin: float = GUIDE_MARGIN
+) -> th.Tensor:
+    """
+    Self-imitation's weight of each stored action (Oh et al. 2018, their ``(R - V(s))_+``), on the guide's scale:
+    with ``p(s) = (G - Q_o(s, a_o)) / mean |Q_o(s, a_o)|``, ``beta(s) = guide_weight(p(s), coef, margin)``, and 0
+    where the episode's return ``G`` is not known (NaN: still running, or truncated).
+
+    ``G`` is what the stored episode collected on ``r_o`` from ``(s, a)`` on, whichever policy acted it; where it
+    beats ``Q_o``'s value of ``pi_o``'s own action, the stored action did better than ``pi_o`` is expected to. That
+    needs no preference of ``Q_o`` for an auxiliary's action, which the guide waits for: on the generated tasks the
+    guide almost never pulled (docs/mrf.md, "Transfer").
+
+    :param episode_returns: ``G`` ``[B]``
+    :param own_values: ``Q_o(s, a_o)`` at ``pi_o``'s mode ``[B]``, detached
+    """
+    preference = (episode_returns - own_values) / own_values.abs().mean().clamp(min=1e-6)
+    return th.where(th.isnan(episode_returns), 0.0, guide_weight(th.nan_to_num(preference, nan=0.0), coef, margin))
+
+
+def self_imitation_loss(stored_log_likelihood: th.Tensor, weight: th.Tensor) -> th.Tensor:
+    """``-E_s [beta(s) log pi_o(a|s)]`` over the stored actions ``a`` (``self_imitation_weight``)."""
+    return -(weight * stored_log_likelihood).mean()
 
 
 def guided_distillation_loss(kl_to_aux: th.Tensor, guidance: Guidance) -> th.Tensor:
