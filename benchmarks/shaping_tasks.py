@@ -86,7 +86,7 @@ def train_one(
         def _on_step(self) -> bool:
             if self.num_timesteps % eval_freq == 0:
                 returns = evaluate_components(self.model, eval_env, n_eval_episodes=1)
-                evaluations.append({"step": self.num_timesteps, **returns})
+                evaluations.append({"step": self.num_timesteps, **returns, **stored_successes(self.model)})
             return True
 
     model = MRF(
@@ -120,6 +120,36 @@ def train_one(
     return run
 
 
+def stored_successes(model: Any) -> dict[str, Any]:
+    """
+    What the replay holds of the goals reached so far, for the transfer's diagnosis (docs/mrf.md, "Transfer"):
+    each component's successes in training, and over the stored steps of episodes that ended at the goal, how many
+    there are, their mean return ``G`` from that step, ``Q_o`` of the stored action and ``Q_o`` of ``pi_o``'s mode.
+    """
+    import numpy as np
+    import torch as th
+
+    schedule, buffer = model.behaviour_schedule, model.replay_buffer
+    if schedule is None or buffer.episode_returns is None:
+        return {}
+    diagnosis: dict[str, Any] = {"successes": schedule.successes.count.tolist()}
+    stored = buffer.buffer_size if buffer.full else buffer.pos
+    rows = np.flatnonzero(np.isfinite(buffer.episode_returns.returns[:stored, 0]))
+    diagnosis["success_steps"] = len(rows)
+    if len(rows):
+        rows = rows[-1024:]  # the newest, to bound the cost
+        data = buffer._get_samples(rows)
+        with th.no_grad():
+            features = model.policy.features(data.observations)
+            ratings = model.rate_component_actions(features)  # [C, B] at each mode
+            q_o = model.critic.min_q(features.critic, None if model.policy.discrete else data.actions)[-1]
+            stored_q = q_o.gather(-1, data.actions.long()).squeeze(-1) if model.policy.discrete else q_o
+        diagnosis["success_return"] = float(data.episode_returns.mean())
+        diagnosis["q_o_stored_action"] = float(stored_q.mean())
+        diagnosis["q_o_target_action"] = float(ratings[-1].mean())
+    return diagnosis
+
+
 def first_reach(evaluations: list[dict[str, Any]], names: list[str]) -> float:
     """The first evaluation step at which any of ``names`` returned at least ``REACHED`` (NaN: never)."""
     for evaluation in evaluations:
@@ -143,9 +173,18 @@ def best_oracle(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return max(runs, key=key)
 
 
+def rescored_verdicts(run: dict[str, Any]) -> list[str]:
+    """The verdicts of an MRF run's report rows under the current thresholds, from the evidence the run stored."""
+    from sb3_mrf.mrf.report import verdict_of_evidence
+
+    target_return = run["evaluations"][-1]["target"]
+    target_reached_goal = run["target_first_goal"] == run["target_first_goal"]  # NaN: never
+    return [verdict_of_evidence(row, target_return, target_reached_goal) for row in run["report"]]
+
+
 def summarise(runs: list[dict[str, Any]]) -> str:
     """The confusion matrix, the per-task table and the per-method totals, as markdown."""
-    from sb3_mrf.envs.shaping_tasks import KINDS
+    from sb3_mrf.envs.shaping_tasks import KIND_VERDICTS, KINDS
     from sb3_mrf.mrf.report import VERDICTS
 
     by_task: dict[tuple[str, int], dict[str, Any]] = {}
@@ -156,13 +195,19 @@ def summarise(runs: list[dict[str, Any]]) -> str:
         else:
             task[run["method"]] = run
     mrf_runs = [task["mrf"] for task in by_task.values() if "mrf" in task]
-    confusion = Counter(
-        (kind, row["verdict"]) for run in mrf_runs for kind, row in zip(run["kinds"], run["report"], strict=True)
-    )
+    for run in mrf_runs:
+        run["verdicts"] = rescored_verdicts(run)
+    labelled = [pair for run in mrf_runs for pair in zip(run["kinds"], run["verdicts"], strict=True)]
+    confusion = Counter(labelled)
     lines = ["| kind | " + " | ".join(VERDICTS) + " |", "| --- |" + " --- |" * len(VERDICTS)]
     for kind in KINDS:
         lines.append(f"| {kind} | " + " | ".join(str(confusion[(kind, verdict)]) for verdict in VERDICTS) + " |")
+    right = sum(count for (kind, found), count in confusion.items() if found in KIND_VERDICTS[kind])
+    false_helpful = sum(confusion[(kind, "helpful")] for kind in ("adverse", "decoy"))
     lines += [
+        "",
+        f"Right: {right} of {sum(confusion.values())}; adverse or decoy terms called helpful: {false_helpful}.",
+        "",
         "",
         "| task | kinds | verdicts | first auxiliary goal | MRF: first goal, final | SAC on r_o "
         "| oracle term: kind, first goal, final |",
@@ -173,7 +218,7 @@ def summarise(runs: list[dict[str, Any]]) -> str:
         cells = [f"{actions} {task_seed}"]
         mrf = task.get("mrf")
         cells.append(", ".join(mrf["kinds"]) if mrf else "")
-        cells.append(", ".join(row["verdict"] for row in mrf["report"]) if mrf else "")
+        cells.append(", ".join(mrf["verdicts"]) if mrf else "")
         cells.append(f"{first_reach(mrf['evaluations'], mrf['names']):.0f}" if mrf else "")
         for method in ("mrf", "sac"):
             if method in task:
@@ -195,7 +240,32 @@ def summarise(runs: list[dict[str, Any]]) -> str:
         tasks = sum(1 for task in by_task.values() if (task["oracle"] if method == "oracle" else method in task))
         if tasks:
             lines.append(f"| {method} | {tasks} | {at_goal[method]} |")
-    return "\n".join(lines) + "\n"
+    return "\n".join([*lines, "", transfer_summary(mrf_runs)]) + "\n"
+
+
+def transfer_summary(mrf_runs: list[dict[str, Any]]) -> str:
+    """
+    Issue 48's figures: where an auxiliary policy reached the goal in an evaluation, whether ``pi_o`` did too and
+    within 20% of the budget after it, and on how many runs ``pi_o`` ends at least at its best auxiliary's return.
+    """
+    if not mrf_runs:
+        return ""
+    taught = [
+        run
+        for run in mrf_runs
+        if first_reach(run["evaluations"], run["names"]) == first_reach(run["evaluations"], run["names"])
+    ]
+    followed = within = 0
+    for run in taught:
+        auxiliary_goal, target_goal = first_reach(run["evaluations"], run["names"]), outcome(run)[0]
+        followed += target_goal == target_goal
+        within += target_goal - auxiliary_goal <= 0.2 * run["steps"]  # False on NaN
+    as_good = sum(outcome(run)[1] >= max(run["evaluations"][-1][name] for name in run["names"]) for run in mrf_runs)
+    return (
+        f"Transfer: an auxiliary policy reached the goal on {len(taught)} of {len(mrf_runs)} runs; pi_o reached it "
+        f"too on {followed}, within 20% of the budget after it on {within}. pi_o's final return is at least its best "
+        f"auxiliary's on {as_good} of {len(mrf_runs)}."
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -207,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-freq", type=int, default=1_000)
     parser.add_argument("--seed", type=int, default=0, help="the learners' seed (the task seed draws the task)")
     parser.add_argument(
-        "--transfer", type=json.loads, default=None, help='MRF\'s transfer fields as JSON, e.g. \'{"guide_coef": 0}\''
+        "--transfer", type=json.loads, default=None, help="MRF's transfer fields as JSON, e.g. '{\"guide_coef\": 0}'"
     )
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", required=True)

@@ -105,13 +105,15 @@ def test_under_sac_and_guided_the_loss_is_sacs_plus_exactly_the_guides_pull(env_
         with th.no_grad():
             for parameter in model.policy.actor.parameters():
                 parameter[:-1] = parameter[-1:]
-    features = model.policy.features(model.replay_buffer.sample(32).observations)
+    data = model.replay_buffer.sample(32)
+    features = model.policy.features(data.observations)
     ent_coef = model._ent_coefs()
     _, _, outputs = model._soft_state_values(features, model.critic, ent_coef)
     off_diagnostic_step = 1
     assert not model._distils_at(off_diagnostic_step)  # so that the pull is all that SAC's loss gets
     diagnostics: dict[str, th.Tensor] = {}
-    pull = model._guidance(features, outputs, diagnostics)
+    ratings = model.rate_component_actions(features, outputs)
+    pull = model._transfer_losses(data, outputs, ratings, diagnostics)["guidance_loss"]
     assert "lambda" not in diagnostics and "guided_fraction" in diagnostics
 
     with th.no_grad():

@@ -15,6 +15,7 @@ from hypothesis.extra.numpy import arrays
 from stable_baselines3.common.logger import configure
 
 from sb3_mrf import MRF, ShapingRewardWrapper
+from sb3_mrf.envs.shaping_tasks import BOX_STEP, GRID_MOVES, make_shaping_task
 from sb3_mrf.mrf.mrf import GaussianOutputs
 from sb3_mrf.mrf.policies import Features
 from sb3_mrf.mrf.report import ShapingReport, ShapingTermReport, verdict
@@ -25,6 +26,7 @@ from sb3_mrf.mrf.transfer import (
     TransferConfig,
     critic_guidance,
     guided_distillation_loss,
+    self_imitation_weight,
 )
 
 TINY = dict(policy_kwargs=dict(net_arch=[32]), learning_starts=20, batch_size=32, buffer_size=2_000)
@@ -199,7 +201,9 @@ def test_guided_loss_is_the_paper_loss_where_no_guide_is_preferred(env_id):
         th.manual_seed(0)
         _, _, outputs = model._soft_state_values(features, model.critic, ent_coef)
         bound, regulariser, diagnostics = model.distillation.terms(features, outputs, ent_coef)
-        return bound, regulariser, model._guidance(features, outputs, diagnostics), diagnostics
+        ratings = model.rate_component_actions(features, outputs)
+        pull = model._transfer_losses(data, outputs, ratings, diagnostics).get("guidance_loss")
+        return bound, regulariser, pull, diagnostics
 
     guided_bound, guided_reg, guided_pull, diagnostics = losses(TransferConfig.paper(guide_coef=10.0))
     paper_bound, paper_reg, paper_pull, _ = losses(TransferConfig.paper())
@@ -213,6 +217,82 @@ def test_guided_loss_is_the_paper_loss_where_no_guide_is_preferred(env_id):
 def test_paper_transfer_computes_no_guide():
     model = MRF("MlpPolicy", "RandomWalk-v0", transfer="paper", seed=0, **TINY).learn(60)
     assert "guided_fraction" not in model.fusion_stats
+
+
+# ------------------------------------------------------------------- self-imitation
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    returns=arrays(np.float32, 16, elements=st.floats(-200, 200, width=32) | st.just(np.nan)),
+    own_values=arrays(np.float32, 16, elements=st.floats(-200, 200, width=32)),
+    coef=st.floats(0.1, 10.0),
+)
+def test_self_imitation_weighs_only_known_returns_that_beat_q_o_of_pi_o(returns, own_values, coef):
+    assume(np.abs(own_values).mean() > 1e-3)
+    weight = self_imitation_weight(th.as_tensor(returns), th.as_tensor(own_values), coef, margin=0.01).numpy()
+    assert np.all((weight >= 0) & (weight <= coef + 1e-6))
+    assert np.all(weight[np.isnan(returns)] == 0)  # a running or truncated episode's return is not known
+    relative = (returns - own_values) / np.abs(own_values).mean()
+    assert np.all(weight[relative <= 0.01] == 0)  # at most the margin better: not imitated
+    beats = relative >= 0.02 + 1e-4  # twice the margin: the full weight
+    np.testing.assert_allclose(weight[beats], coef, rtol=1e-5)
+
+
+def scripted_episode(env: gym.Env, towards_goal: bool, rng: np.random.Generator) -> list[tuple]:
+    """One episode of (obs, next_obs, action, reward, done, info): straight to the goal, or random to the limit."""
+    task = env.unwrapped
+    obs, _ = env.reset()
+    steps = []
+    while True:
+        if task.discrete:
+            wanted = task._to_cell(task.goal) - task._to_cell(task.position)
+            moves = [i for i, move in enumerate(GRID_MOVES) if np.dot(move, wanted) > 0]
+            action = np.array([moves[0] if towards_goal else rng.integers(len(GRID_MOVES))])
+        else:
+            direction = np.clip((task.goal - task.position) / BOX_STEP, -1.0, 1.0)
+            action = (direction if towards_goal else rng.uniform(-1.0, 1.0, 2)).astype(np.float32)
+        next_obs, reward, terminated, truncated, info = env.step(action[0] if task.discrete else action)
+        info = {**info, "TimeLimit.truncated": truncated and not terminated}
+        steps.append((obs, next_obs, action, reward, terminated or truncated, info))
+        obs = next_obs
+        if terminated or truncated:
+            return steps
+
+
+@pytest.mark.parametrize("actions", ["discrete", "box"])
+def test_self_imitation_pulls_pi_o_to_the_actions_of_stored_successes_only(actions):
+    # A hand-built replay: one episode straight to the goal (an auxiliary's success) and one random one that the time
+    # limit truncates. Before any training Q_o is about 0, so the success's return beats it at every step.
+    env = make_shaping_task(3, actions, kinds=("helpful",))
+    model = MRF("MlpPolicy", env, seed=0, **TINY)
+    model._setup_learn(0)
+    rng = np.random.default_rng(0)
+    episodes = [scripted_episode(env, True, rng), scripted_episode(env, False, rng)]
+    assert episodes[0][-1][3] > 0 and episodes[1][-1][5]["TimeLimit.truncated"]
+    for steps in episodes:
+        for obs, next_obs, action, reward, done, info in steps:
+            stored = (obs[None], next_obs[None], action[None], np.array([reward]), np.array([done]), [info])
+            model.replay_buffer.add(*stored)
+    n_success = len(episodes[0])
+    data = model.replay_buffer._get_samples(np.arange(model.replay_buffer.pos))
+    features = model.policy.features(data.observations)
+
+    def self_imitation() -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        _, _, outputs = model._soft_state_values(features, model.critic, model._ent_coefs())
+        ratings = model.rate_component_actions(features, outputs)
+        diagnostics: dict[str, th.Tensor] = {}
+        loss = model._transfer_losses(data, outputs, ratings, diagnostics)["self_imitation_loss"]
+        weight = self_imitation_weight(data.episode_returns, ratings[-1], model.transfer.self_imitation_coef)
+        return loss, weight, model._target_log_likelihood(outputs, data.actions)
+
+    loss, weight, before = self_imitation()
+    assert th.all(weight[:n_success] == model.transfer.self_imitation_coef) and th.all(weight[n_success:] == 0)
+    model.policy.actor.optimizer.zero_grad()
+    loss.backward()
+    model.policy.actor.optimizer.step()
+    after = self_imitation()[2].detach()
+    assert (after[:n_success] - before[:n_success].detach()).mean() > 0  # the successful actions grew likelier
 
 
 # ------------------------------------------------------------------- the schedule

@@ -32,6 +32,14 @@ from gymnasium import spaces
 from sb3_mrf.wrappers import SHAPING_INFO_KEY
 
 KINDS = ("helpful", "noise", "adverse", "decoy")
+# The shaping report's verdicts that are right for each kind: a helpful term taught (or taught and was outgrown), noise
+# adds nothing pi_o uses, an adverse term pulls away from r_o's optimum, and a decoy does one or the other.
+KIND_VERDICTS = {
+    "helpful": ("helpful", "absorbed"),
+    "noise": ("unused",),
+    "adverse": ("adverse",),
+    "decoy": ("adverse", "unused"),
+}
 ACTIONS = ("box", "discrete")
 GOAL_REWARD = 100.0
 STEP_COST = 0.05  # per step that does not reach the goal: an episode that wanders ends a little below 0

@@ -1,6 +1,7 @@
 """The shaping report: what each shaping term did for the target policy, measured, with a verdict."""
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -158,6 +159,23 @@ def verdict(
     return "unused"
 
 
+def verdict_of_evidence(evidence: Mapping[str, float], target_return: float, target_reached_goal: bool) -> str:
+    """
+    ``verdict`` of one term's evidence, keyed by ``ShapingTermReport``'s field names: what a report row holds, so
+    that the verdicts of a stored row (``benchmarks/shaping_tasks.py``'s runs) can be recomputed under new thresholds.
+    """
+    return verdict(
+        evidence["preferred"],
+        evidence["guide_share"],
+        evidence["similarity"],
+        evidence["return_on_r_o"],
+        target_return,
+        evidence["acting_lead_t"],
+        evidence["goals_before_target"],
+        target_reached_goal,
+    )
+
+
 def shaping_report(model: OffPolicyAlgorithm, component_returns: dict[str, float] | None = None) -> ShapingReport:
     """
     Every auxiliary component of ``model``, from what training measured (``MRF.fusion_stats``, saved with the model)
@@ -185,32 +203,18 @@ def shaping_report(model: OffPolicyAlgorithm, component_returns: dict[str, float
     target_return = float(returns.get("target", math.nan))
     rows = []
     for i, name in enumerate(model.auxiliary_names):
-        row_return, row_preferred = float(returns.get(name, math.nan)), float(preferred[i])
-        row_guidance, row_similarity = float(guidance[i]), float(similarity[i])
-        row_lead_t = float(lead_t[i])
-        rows.append(
-            ShapingTermReport(
-                name=name,
-                return_on_r_o=row_return,
-                preferred=row_preferred,
-                acting_share=float(acting[i]),
-                acting_lead=float(lead[i]),
-                acting_lead_t=row_lead_t,
-                guide_share=row_guidance,
-                goal_share=float(goal_shares[i]),
-                goals_before_target=float(goals_before[i]),
-                mean_lambda=float(stats.get("lambda", nan)[i]),
-                similarity=row_similarity,
-                verdict=verdict(
-                    row_preferred,
-                    row_guidance,
-                    row_similarity,
-                    row_return,
-                    target_return,
-                    row_lead_t,
-                    float(goals_before[i]),
-                    not math.isnan(target_first_goal),
-                ),
-            )
-        )
+        evidence = {
+            "return_on_r_o": float(returns.get(name, math.nan)),
+            "preferred": float(preferred[i]),
+            "acting_share": float(acting[i]),
+            "acting_lead": float(lead[i]),
+            "acting_lead_t": float(lead_t[i]),
+            "guide_share": float(guidance[i]),
+            "goal_share": float(goal_shares[i]),
+            "goals_before_target": float(goals_before[i]),
+            "mean_lambda": float(stats.get("lambda", nan)[i]),
+            "similarity": float(similarity[i]),
+        }
+        found = verdict_of_evidence(evidence, target_return, not math.isnan(target_first_goal))
+        rows.append(ShapingTermReport(name=name, **evidence, verdict=found))
     return ShapingReport(target_return, tuple(rows), target_first_goal)

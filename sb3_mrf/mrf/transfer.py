@@ -320,8 +320,14 @@ def self_imitation_weight(
 
 
 def self_imitation_loss(stored_log_likelihood: th.Tensor, weight: th.Tensor) -> th.Tensor:
-    """``-E_s [beta(s) log pi_o(a|s)]`` over the stored actions ``a`` (``self_imitation_weight``)."""
-    return -(weight * stored_log_likelihood).mean()
+    """
+    ``-sum_s beta(s) log pi_o(a|s) / #{s: beta(s) > 0}`` over the stored actions ``a`` (``self_imitation_weight``):
+    the mean over the states imitated, not over the batch. Early on the steps of episodes that reached the goal are
+    a few percent of the replay, and a mean over the batch shrinks their pull by that share; SIL (Oh et al. 2018)
+    samples them from a buffer of their own for the same reason. On the generated tasks' Box family the mean over the
+    batch changed no first goal of ``pi_o`` on the 4 tasks tried (docs/mrf.md, "Transfer").
+    """
+    return -(weight * stored_log_likelihood).sum() / (weight > 0).sum().clamp(min=1)
 
 
 def guided_distillation_loss(kl_to_aux: th.Tensor, guidance: Guidance) -> th.Tensor:
