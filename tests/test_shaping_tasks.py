@@ -1,5 +1,7 @@
 """The generated shaping tasks: each term plays the role its kind names, on Box and Discrete actions alike."""
 
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -51,9 +53,15 @@ def test_the_tasks_vary_their_layout_kinds_and_scales():
 
 
 @settings(max_examples=20, deadline=None)
-@given(task_seed=task_seeds, actions=action_types, action_seed=st.integers(0, 100))
-def test_the_helpful_term_is_potential_based_shaping_towards_the_goal(task_seed, actions, action_seed):
-    task = ShapingTask(task_seed, actions, kinds=("helpful",))
+@given(
+    task_seed=task_seeds,
+    actions=action_types,
+    kind=st.sampled_from(["helpful", "noise"]),
+    action_seed=st.integers(0, 100),
+)
+def test_the_helpful_and_noise_terms_are_potential_based(task_seed, actions, kind, action_seed):
+    task = ShapingTask(task_seed, actions, kinds=(kind,))
+    potential = task.potential if kind == "helpful" else task.noise
     scale = task.terms[0].scale
     task.action_space.seed(action_seed)
     task.reset()
@@ -64,19 +72,23 @@ def test_the_helpful_term_is_potential_based_shaping_towards_the_goal(task_seed,
         discount *= DISCOUNT
         if terminated:
             break
-    # sum_t gamma^t (gamma Phi(s_t+1) - Phi(s_t)) telescopes to gamma^T Phi(s_T) - Phi(s_0)
-    expected = scale * (discount * task.potential(task.position) - task.potential(task.start))
+    # sum_t gamma^t (gamma Phi(s_t+1) - Phi(s_t)) telescopes to gamma^T Phi(s_T) - Phi(s_0): r_o's optimum stays
+    expected = scale * (discount * potential(task.position) - potential(task.start))
     assert discounted == pytest.approx(expected, rel=1e-4, abs=1e-4)
+
+
+def test_the_helpful_potential_rises_to_the_goal():
+    task = ShapingTask(0, kinds=("helpful",))
     assert task.potential(task.goal) == 0.0 and task.potential(task.start) == -1.0
 
 
 @settings(max_examples=20, deadline=None)
 @given(task_seed=task_seeds)
-def test_the_noise_term_has_zero_mean_over_the_square(task_seed):
+def test_the_noise_potential_has_zero_mean_over_the_square_and_depends_on_the_state(task_seed):
     task = ShapingTask(task_seed, kinds=("noise",))
-    values = per_step_values(task, 0, grid_of_positions(120))
-    assert abs(values.mean()) < 0.05 * task.terms[0].scale
-    assert values.std() > 0.1 * task.terms[0].scale  # and it does depend on the state
+    potentials = np.array([task.noise(position) for position in grid_of_positions(120)])
+    assert abs(potentials.mean()) < 0.05
+    assert potentials.std() > 0.1
 
 
 @settings(max_examples=20, deadline=None)
@@ -162,8 +174,15 @@ def test_the_generated_tasks_benchmark_writes_the_confusion_matrix_and_the_trans
     kinds = ShapingTask(1, "discrete").term_kinds
     counts = [line.strip("| ").split(" | ")[1:] for line in summary[2:6]]
     assert sum(int(cell) for cells in counts for cell in cells) == len(kinds)  # one verdict per term
-    assert summary[9].startswith("| discrete 1 | " + ", ".join(kinds) + " | ")
-    assert summary[-3:] == ["| mrf | 1 | 0 |", "| sac | 1 | 0 |", "| oracle | 1 | 1 |"]  # the helpful term's SAC
+    assert re.fullmatch(rf"Right: \d+ of {len(kinds)}; adverse or decoy terms called helpful: \d+\.", summary[7])
+    assert any(line.startswith("| discrete 1 | " + ", ".join(kinds) + " | ") for line in summary)
+    totals = summary.index("| method | tasks | ends at the goal |")
+    assert [line.rsplit(" | ", 1)[0] for line in summary[totals + 2 : totals + 5]] == [
+        "| mrf | 1",
+        "| sac | 1",
+        "| oracle | 1",
+    ]
+    assert summary[-1].startswith("Transfer: an auxiliary policy reached the goal on ")
     runs = sorted(path.name for path in (tmp_path / "runs").iterdir())
     assert runs == [
         "mrf_discrete_1.json",

@@ -7,8 +7,10 @@ term is built to play one role, its kind:
 - ``helpful``: potential-based shaping towards the goal (Ng et al. 1999), ``f = gamma Phi(s') - Phi(s)`` with
   ``Phi(s) = -scale * |s - goal| / |start - goal|``: it leaves ``r_o``'s optimal policy as it is, and it pays along
   the way to the goal;
-- ``noise``: zero-mean over the square and state-dependent, ``scale * u(cell(s'))`` with ``u`` a fixed draw in
-  ``[-1, 1]`` per cell of a coarse tiling, centred on its mean: it points nowhere;
+- ``noise``: potential-based shaping with a random potential, ``f = gamma u(tile(s')) - u(tile(s))`` times its
+  scale, ``u`` a fixed draw in ``[-1, 1]`` per tile of a coarse tiling, centred on its mean: state-dependent, zero-mean
+  over the square, and it points nowhere. Being potential-based, it leaves ``r_o``'s optimal policy as it is, so its
+  policy's optimum is the task's: it cannot be adverse, and whatever it adds is noise;
 - ``adverse``: a reward for being near the corner of the square farthest from the goal,
   ``scale * (1 - |s' - p| / diameter)`` per step, large enough that its optimum (staying at ``p``) outweighs the
   goal's reward when the terms are summed;
@@ -52,7 +54,7 @@ GRID_MOVES = np.array([[0, 1], [0, -1], [-1, 0], [1, 0]])
 MIN_GOAL_DISTANCE = 0.6
 NOISE_TILES = 6  # the noise term's tiling is NOISE_TILES x NOISE_TILES cells
 DECOY_WIDTH = 0.15  # the decoy term's reward falls off over about this distance from its point
-DISCOUNT = 0.99  # of the helpful term's potential shaping: MRF's and SAC's default gamma
+DISCOUNT = 0.99  # of the helpful and noise terms' potential shaping: MRF's and SAC's default gamma
 
 
 @dataclass(frozen=True)
@@ -131,8 +133,8 @@ class ShapingTask(gym.Env[np.ndarray, Any]):
         path = self.goal - self.start
         if kind == "helpful":  # the whole path's shaping, in r_o's units: up to half the goal's reward
             return ShapingTerm(kind, float(np.exp(rng.uniform(np.log(5.0), np.log(50.0)))), self.goal)
-        if kind == "noise":
-            return ShapingTerm(kind, float(np.exp(rng.uniform(np.log(0.05), np.log(1.0)))), self.goal)
+        if kind == "noise":  # a potential step of up to 2 * scale between tiles, the helpful term's size per tile
+            return ShapingTerm(kind, float(np.exp(rng.uniform(np.log(1.0), np.log(10.0)))), self.goal)
         if kind == "adverse":  # the corner farthest from the goal; per step, so that staying there dominates
             corners = np.array([[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]])
             point = corners[np.argmax(np.linalg.norm(corners - self.goal, axis=1))]
@@ -156,7 +158,7 @@ class ShapingTask(gym.Env[np.ndarray, Any]):
         return -float(np.linalg.norm(position - self.goal) / np.linalg.norm(self.start - self.goal))
 
     def noise(self, position: np.ndarray) -> float:
-        """The noise terms' draw at the tile of ``position``, without their scale (zero mean over the tiles)."""
+        """The noise terms' potential at the tile of ``position``, without their scale (zero mean over the tiles)."""
         tile = np.clip(((position + 1.0) / 2.0 * NOISE_TILES).astype(np.int64), 0, NOISE_TILES - 1)
         return float(self.noise_table[tile[0], tile[1]])
 
@@ -167,7 +169,7 @@ class ShapingTask(gym.Env[np.ndarray, Any]):
             if term.kind == "helpful":
                 value = term.scale * (DISCOUNT * self.potential(next_position) - self.potential(position))
             elif term.kind == "noise":
-                value = term.scale * self.noise(next_position)
+                value = term.scale * (DISCOUNT * self.noise(next_position) - self.noise(position))
             elif term.kind == "adverse":
                 value = term.scale * (1.0 - np.linalg.norm(next_position - term.point) / (2.0 * np.sqrt(2.0)))
             else:
