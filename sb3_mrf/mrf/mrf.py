@@ -480,7 +480,9 @@ class MRF(OffPolicyAlgorithm):
             obs_tensor, _ = self.policy.obs_to_tensor(self._last_obs)
             ratings = self.rate_component_actions(self.policy.features(obs_tensor))  # [C, n_envs]
             schedule.choose(starting, ratings[:, starting].cpu().numpy(), self._current_progress_remaining)
-        with self.policy.acting_as(th.as_tensor(schedule.acting, device=self.device)):
+        acting = th.as_tensor(schedule.acting, device=self.device)
+        at_mode = acting != self.n_auxiliary if self.transfer.auxiliary_at_mode else None
+        with self.policy.acting_as(acting, at_mode):
             return super()._sample_action(learning_starts, action_noise, n_envs)
 
     def _store_transition(

@@ -448,6 +448,7 @@ class MRFPolicy(BasePolicy):
         self.n_components = n_auxiliary + 1
         # The component whose policy `predict` acts with: the target policy, but within `acting_as`.
         self.acting_component: int | th.Tensor = -1
+        self.acting_at_mode: th.Tensor | None = None  # per observation, act at the mode (scheduled behaviour)
 
         self.share_features_extractor = share_features_extractor
         # One extractor for every component's policy and one for every critic (docs/mrf.md, "Feature extractors").
@@ -555,45 +556,54 @@ class MRFPolicy(BasePolicy):
         return features.detach() if self.share_features_extractor else features
 
     def component_action(
-        self, obs: PyTorchObs, component: int | th.Tensor = -1, deterministic: bool = False
+        self, obs: PyTorchObs, component: int | th.Tensor = -1, deterministic: bool | th.Tensor = False
     ) -> th.Tensor:
         """
         An action of ``pi_component`` (default: the target policy ``pi_o``); Box actions lie in ``[-1, 1]``.
 
         :param component: one component for the whole batch, or one per sample ``[B]`` (scheduled behaviour)
+        :param deterministic: the mode for the whole batch, or per sample ``[B]`` (bool)
         """
         outputs = self.actor(self.actor_features(obs))  # Box: mean and log std [C, B, A]; Discrete: [C, B, n_actions]
         # Indexes the component axis: all of it at one component, or sample b at component[b].
         index = (
             (component, th.arange(len(component), device=component.device)) if th.is_tensor(component) else component
         )
+        at_mode = th.as_tensor(deterministic, device=self.device)
         if self.discrete:
             log_probs = outputs[index]  # [B, n_actions]
-            if deterministic:
-                return log_probs.argmax(dim=-1)
-            return th.distributions.Categorical(logits=log_probs).sample()
+            mode = log_probs.argmax(dim=-1)
+            if at_mode.all():
+                return mode
+            return th.where(at_mode, mode, th.distributions.Categorical(logits=log_probs).sample())
         mean, log_std = outputs[0][index], outputs[1][index]  # [B, A]
-        if deterministic:
+        if at_mode.all():
             return th.tanh(mean)
-        return th.tanh(mean + th.exp(log_std) * th.randn_like(mean))
+        noise = th.exp(log_std) * th.randn_like(mean)
+        return th.tanh(mean + th.where(at_mode.reshape(-1, *[1] * (mean.dim() - 1)), 0.0, noise))
 
     @contextmanager
-    def acting_as(self, component: int | th.Tensor) -> Iterator[None]:
+    def acting_as(self, component: int | th.Tensor, at_mode: th.Tensor | None = None) -> Iterator[None]:
         """
         Within the block, ``predict`` uses ``pi_component`` instead of ``pi_o``: one component (to evaluate an
         auxiliary policy), or one per observation of the batch (scheduled behaviour).
+
+        :param at_mode: per observation, whether its component acts at its mode even where ``predict`` samples
+            (``TransferConfig.auxiliary_at_mode``); None: as ``predict`` says
         """
-        previous, self.acting_component = self.acting_component, component
+        previous = self.acting_component, self.acting_at_mode
+        self.acting_component, self.acting_at_mode = component, at_mode
         try:
             yield
         finally:
-            self.acting_component = previous
+            self.acting_component, self.acting_at_mode = previous
 
     def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self._predict(obs, deterministic=deterministic)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
-        return self.component_action(observation, self.acting_component, deterministic=deterministic)
+        at_mode = deterministic if deterministic or self.acting_at_mode is None else self.acting_at_mode
+        return self.component_action(observation, self.acting_component, deterministic=at_mode)
 
     @property
     def target_actor(self) -> "TargetActor":

@@ -55,6 +55,9 @@ class TransferConfig:
     :param self_imitation_coef: the largest weight of self-imitation's pull of ``pi_o`` towards a stored action whose
         episode's return beats ``Q_o``'s value of ``pi_o``'s own action there (``self_imitation_weight``); 0: none.
         It reads the stored episodes' returns, so it needs ``episode_return_bound``
+    :param auxiliary_at_mode: an auxiliary acts its segments at its policy's mode, not by sampling it, so that the
+        replay holds what its policy can do (``pi_o`` explores, and every learner learns off-policy from the one
+        buffer); False: it samples, as SAC-X's scheduled intentions do
     :param segment_length: steps per segment that ``pi_o`` acts, under ``behaviour="scheduled"``
     :param auxiliary_segment_length: steps per segment that an auxiliary acts; None: to the episode's end
     :param initial_share: the auxiliaries' share of the segments at the start of training
@@ -70,6 +73,7 @@ class TransferConfig:
     behaviour: str = "scheduled"
     episode_return_bound: bool = True
     self_imitation_coef: float = 1.0
+    auxiliary_at_mode: bool = True
     segment_length: int = 100
     auxiliary_segment_length: int | None = None
     initial_share: float = 0.5
@@ -94,8 +98,9 @@ class TransferConfig:
             )
         if not (isinstance(self.guide_coef, int | float) and np.isfinite(self.guide_coef) and self.guide_coef >= 0):
             raise ValueError(f"guide_coef must be a finite number >= 0 (0: no guided pull), got {self.guide_coef!r}")
-        if not isinstance(self.episode_return_bound, bool | np.bool_):
-            raise ValueError(f"episode_return_bound must be True or False, got {self.episode_return_bound!r}")
+        for name in ("episode_return_bound", "auxiliary_at_mode"):
+            if not isinstance(getattr(self, name), bool | np.bool_):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         coef = self.self_imitation_coef
         if not (isinstance(coef, int | float) and np.isfinite(coef) and coef >= 0):
             raise ValueError(f"self_imitation_coef must be a finite number >= 0 (0: no self-imitation), got {coef!r}")
@@ -140,6 +145,7 @@ class TransferConfig:
                 "behaviour": "target",
                 "episode_return_bound": False,
                 "self_imitation_coef": 0.0,
+                "auxiliary_at_mode": False,
                 **overrides,
             }
         )
