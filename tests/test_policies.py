@@ -188,3 +188,22 @@ def test_model_actor_saves_and_loads_as_sacs_actor_does(tmp_path, env_id):
     loaded = type(model.actor).load(tmp_path / "actor.pkl", device="cpu")
     np.testing.assert_array_equal(loaded.predict(observations, deterministic=True)[0], expected)
     assert loaded.device == th.device("cpu")
+
+
+@pytest.mark.parametrize("env_id", ["Pendulum-v1", "RandomWalk-v0"])
+def test_scheduled_components_act_at_their_mode_where_asked_and_sample_elsewhere(env_id):
+    # Scheduled behaviour under auxiliary_at_mode: the auxiliaries' sub-envs act at the mode, pi_o's sample.
+    model = actor_model(env_id).learn(60)
+    observations = np.repeat(observations_of(model)[:1], 64, axis=0)  # one state, so samples can only differ by noise
+    components = th.as_tensor(np.arange(64) % model.policy.n_components)
+    at_mode = components != model.n_auxiliary
+    with model.policy.acting_as(components, at_mode):
+        first, second = (model.predict(observations)[0] for _ in range(2))  # predict samples: deterministic=False
+    with model.policy.acting_as(components):
+        modes = model.predict(observations, deterministic=True)[0]
+        sampled = model.predict(observations)[0]
+    mask = at_mode.numpy()
+    np.testing.assert_array_equal(first[mask], modes[mask])
+    np.testing.assert_array_equal(second[mask], modes[mask])
+    assert not np.array_equal(first[~mask], second[~mask])  # pi_o still explores
+    assert not np.array_equal(sampled, modes)  # without at_mode, every component samples

@@ -29,10 +29,17 @@ def test_the_presets_and_their_names_are_one_config_each():
     assert TransferConfig.from_argument("paper") == TransferConfig.paper()
 
     def mechanisms(config: TransferConfig) -> tuple:
-        return config.objective, config.guided_pull, config.scheduled, config.episode_return_bound
+        return (
+            config.objective,
+            config.guided_pull,
+            config.scheduled,
+            config.episode_return_bound,
+            config.self_imitates,
+            config.auxiliary_at_mode,
+        )
 
-    assert mechanisms(TransferConfig.paper()) == ("bound", False, False, False)
-    assert mechanisms(TransferConfig.guided()) == ("sac", True, True, True)
+    assert mechanisms(TransferConfig.paper()) == ("bound", False, False, False, False, False)
+    assert mechanisms(TransferConfig.guided()) == ("sac", True, True, True, True, True)
     assert TransferConfig.paper(behaviour="scheduled").scheduled  # a preset with one field changed
 
 
@@ -71,6 +78,16 @@ def test_mrf_takes_a_preset_a_config_or_a_dict_of_fields():
         ({"guide_coef": -1.0}, "guide_coef must be a finite number >= 0 (0: no guided pull), got -1.0"),
         ({"guide_coef": float("nan")}, "guide_coef must be a finite number >= 0 (0: no guided pull), got nan"),
         ({"episode_return_bound": "yes"}, "episode_return_bound must be True or False, got 'yes'"),
+        ({"auxiliary_at_mode": 1}, "auxiliary_at_mode must be True or False, got 1"),
+        (
+            {"self_imitation_coef": -0.5},
+            "self_imitation_coef must be a finite number >= 0 (0: no self-imitation), got -0.5",
+        ),
+        (
+            {"episode_return_bound": False},
+            "self_imitation_coef > 0 needs episode_return_bound=True: self-imitation reads the stored episodes' "
+            "returns, which the bound records. Set episode_return_bound=True, or self_imitation_coef=0.",
+        ),
         ({"segment_length": 0}, "segment_length must be a whole number of steps >= 1, got 0"),
         ({"segment_length": None}, "segment_length must be a whole number of steps >= 1, got None"),
         ({"auxiliary_segment_length": 2.5}, "auxiliary_segment_length must be a whole number of steps >= 1, got 2.5"),
