@@ -309,10 +309,10 @@ def _check_original_index(original_index: int, reward_dim: int) -> None:
         raise ValueError(f"original_index={original_index} is out of range for a reward vector of length {reward_dim}.")
 
 
-def _nothing_to_sum(env: gym.Env) -> ValueError:
-    """The error of a wrapper that sums shaping rewards, on an env that emits none."""
+def _nothing_to_sum(env: gym.Env, use: str = "sum") -> ValueError:
+    """The error of a wrapper that sums (or adds) shaping rewards, on an env that emits none."""
     return ValueError(
-        f"{env} emits no shaping rewards to sum: wrap it in ShapingRewardWrapper or InfoRewardTermsWrapper first "
+        f"{env} emits no shaping rewards to {use}: wrap it in ShapingRewardWrapper or InfoRewardTermsWrapper first "
         f"(an env that writes info[{SHAPING_INFO_KEY!r}] itself declares their names as its {SHAPING_NAMES_ATTR!r} "
         "attribute)."
     )
@@ -351,6 +351,46 @@ class SummedShapingWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.
         shaping = get_shaping_rewards(info, self._inner_names)
         info[ORIGINAL_REWARD_INFO_KEY] = reward
         return next_obs, float(reward) + float(self.weights @ shaping), terminated, truncated, info
+
+
+class SingleShapingWrapper(gym.Wrapper[ObsType, ActType, ObsType, ActType], gym.utils.RecordConstructorArgs):
+    """
+    Baseline "the oracle single term": add one of the shaping rewards to the reward, and hide them all.
+
+    The reward becomes ``r_o + f_term``, with ``f`` the shaping vector the inner env emits, for a plain SAC agent: one
+    run per term, the best term picked afterwards, is what a user who already knew which term helps would run. The
+    unshaped reward goes to ``info[ORIGINAL_REWARD_INFO_KEY]``; the shaping info is emptied, as by
+    ``EmptyShapingWrapper``, so that MRF on top trains with n = 0 (discrete SAC on ``r_o + f_term``).
+
+    Example: ``SingleShapingWrapper(gym.make("MountainCarContinuousShaped-v1"), term=0)`` learns from
+    ``r_o + approach``.
+
+    :param env: An environment that emits shaping rewards (e.g. wrapped in ``ShapingRewardWrapper``)
+    :param term: The index of the term in the inner env's shaping vector, from 0
+    """
+
+    def __init__(self, env: gym.Env, term: int):
+        gym.utils.RecordConstructorArgs.__init__(self, term=term)
+        gym.Wrapper.__init__(self, env)
+        self._inner_names = get_shaping_names(env)
+        if not self._inner_names:
+            raise _nothing_to_sum(env, use="add")
+        n = len(self._inner_names)
+        # bools are ints to Python, and a negative index would pick a term from the end without saying so
+        if isinstance(term, bool) or not isinstance(term, int | np.integer) or not 0 <= term < n:
+            raise ValueError(
+                f"term={term!r} is not a shaping term of {env}: it emits {n} shaping terms {self._inner_names}, "
+                f"give term an index from 0 to {n - 1}."
+            )
+        self.term = int(term)
+        setattr(self, SHAPING_NAMES_ATTR, ())
+
+    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
+        next_obs, reward, terminated, truncated, info = self.env.step(action)
+        shaping = get_shaping_rewards(info, self._inner_names)
+        info[ORIGINAL_REWARD_INFO_KEY] = reward
+        info[SHAPING_INFO_KEY] = np.zeros(0, dtype=np.float32)
+        return next_obs, float(reward) + float(shaping[self.term]), terminated, truncated, info
 
 
 class SummedShapingTerm(_AppendShapingWrapper[ObsType, ActType], gym.utils.RecordConstructorArgs):

@@ -1,5 +1,8 @@
 """RL Zoo glue: ``rl_zoo3 train --algo mrf``, ``enjoy`` and ``-optimize`` with the stock, unmodified zoo.
 
+``--algo orso`` (``train`` and ``enjoy``) is the benchmark's online reward selection baseline,
+``sb3_mrf.benchmark.orso.ORSO``, with ``hyperparams/orso.yml`` as its default config.
+
 The zoo has no plugin hook, so ``sb3_mrf_zoo_hook`` (a stdlib-only module run at interpreter start
 by a ``.pth``/``.start`` file) calls the ``register_*`` callbacks below right after the matching zoo
 module has executed. Each callback takes that module object: ``from rl_zoo3 import ALGOS`` would fail
@@ -20,6 +23,9 @@ from types import ModuleType
 from typing import Any
 
 ALGO_NAME = "mrf"
+ORSO_NAME = "orso"
+# The default --conf-file of each algo registered here
+DEFAULT_CONFIGS = {ALGO_NAME: f"{ALGO_NAME}.yml", ORSO_NAME: f"{ORSO_NAME}.yml"}
 
 # Where the shipped configs live: inside the package in a wheel (copied there by setup.py's build_py),
 # at the repository root in a checkout or an editable install.
@@ -50,7 +56,7 @@ def default_config_path() -> str:
 
     :return: Its path, from ``config_path``
     """
-    return config_path(f"{ALGO_NAME}.yml")
+    return config_path(DEFAULT_CONFIGS[ALGO_NAME])
 
 
 class MRFEnjoyLoader:
@@ -73,10 +79,12 @@ class MRFEnjoyLoader:
 
 
 def register_algo(utils_module: ModuleType) -> None:
-    """Add ``mrf`` to ``rl_zoo3.utils.ALGOS``, which ``train``'s parser reads for its ``--algo`` choices."""
+    """Add ``mrf`` and ``orso`` to ``rl_zoo3.utils.ALGOS``, which ``train``'s parser reads for ``--algo``'s choices."""
     from sb3_mrf import MRF
+    from sb3_mrf.benchmark.orso import ORSO
 
     utils_module.ALGOS.setdefault(ALGO_NAME, MRF)
+    utils_module.ALGOS.setdefault(ORSO_NAME, ORSO)
 
 
 def register_sampler(hyperparams_opt_module: ModuleType) -> None:
@@ -87,7 +95,8 @@ def register_sampler(hyperparams_opt_module: ModuleType) -> None:
 
 def register_default_config(exp_manager_module: ModuleType) -> None:
     """
-    Default ``ExperimentManager``'s config to this package's ``mrf.yml`` for ``--algo mrf``.
+    Default ``ExperimentManager``'s config to this package's ``mrf.yml`` for ``--algo mrf`` (``orso.yml`` for
+    ``--algo orso``).
 
     The zoo looks for ``hyperparams/<algo>.yml`` inside its own package. An explicit ``--conf-file``
     (``config=``) still wins.
@@ -101,8 +110,9 @@ def register_default_config(exp_manager_module: ModuleType) -> None:
     @functools.wraps(init)
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         bound = signature.bind(self, *args, **kwargs)
-        if bound.arguments.get("algo") == ALGO_NAME and not bound.arguments.get("config"):
-            bound.arguments["config"] = default_config_path()
+        algo = bound.arguments.get("algo")
+        if algo in DEFAULT_CONFIGS and not bound.arguments.get("config"):
+            bound.arguments["config"] = config_path(DEFAULT_CONFIGS[algo])
         init(*bound.args, **bound.kwargs)
 
     __init__._sb3_mrf_default_config = True  # type: ignore[attr-defined]

@@ -24,11 +24,14 @@ from sb3_mrf.benchmark.aggregation import (
     report_rows,
     summarise,
     verdict_counts,
+    with_oracle_term,
     write_raw,
+    write_tables,
 )
 from sb3_mrf.benchmark.methods import (
     ENVS,
     METHODS,
+    ORACLE_TERM,
     PAPER_METHODS,
     PAPERS_TRANSFER,
     SUITES,
@@ -39,7 +42,9 @@ from sb3_mrf.benchmark.methods import (
     novelty_bonus_wrappers,
     read_zoo_config,
     read_zoo_entry,
+    term_method,
 )
+from sb3_mrf.benchmark.orso import ORSO
 from sb3_mrf.benchmark.records import (
     RunRecord,
     area_under_curve,
@@ -52,7 +57,13 @@ from sb3_mrf.benchmark.runner import git_head, main, relocated, run_all, run_one
 from sb3_mrf.callbacks import BenchmarkDiagnosticsCallback, DenseReturnCallback
 from sb3_mrf.mrf.report import REPORT_COLUMNS
 from sb3_mrf.mrf.transfer import TransferConfig
-from sb3_mrf.wrappers import SHAPING_INFO_KEY, EmptyShapingWrapper, SummedShapingWrapper
+from sb3_mrf.wrappers import (
+    ORIGINAL_REWARD_INFO_KEY,
+    SHAPING_INFO_KEY,
+    EmptyShapingWrapper,
+    SingleShapingWrapper,
+    SummedShapingWrapper,
+)
 from sb3_mrf.zoo import config_path
 
 
@@ -208,10 +219,18 @@ KEPT_WRAPPERS = {
 }
 
 
+def reward_selection_methods(env_id: str) -> set[str]:
+    """The baselines added since e3d1702 on an env: a sac_term<i> per term of its entry, and ORSO on Box actions."""
+    setup = ENVS[env_id]
+    return {term_method(i) for i in range(len(setup.shaping_terms))} | (set() if setup.discrete else {"orso"})
+
+
 @pytest.mark.parametrize("env_id", sorted(ENVS))
 def test_the_kept_methods_run_the_algo_conf_and_wrappers_they_ran_before(env_id):
     setup = ENVS[env_id]
-    for method in setup.methods:
+    kept = [method for method in setup.methods if method in KEPT_RECIPES]
+    assert set(setup.methods) - set(kept) == reward_selection_methods(env_id)  # tested below
+    for method in kept:
         spec = make_run_spec(env_id, method, 0, "full", "out")
         box, discrete = KEPT_RECIPES[method]
         assert (spec.algo, os.path.basename(spec.conf)) == (discrete if setup.discrete else box), method
@@ -666,3 +685,133 @@ def test_the_papers_methods_run_the_papers_list_and_transfer_methods_add_novelty
         spec = make_run_spec(env_id, method, 0, "small", "out")
         assert spec.hyperparams["env_wrapper"] is None, method
         assert spec.hyperparams["transfer"] == "paper", method
+
+
+# ---------------------------------------------------------------- the oracle single term and ORSO
+
+
+def entry_env(env_id: str) -> gym.Env:
+    """The env as mrf.yml's entry builds it in the zoo: the terms MRF gets."""
+    wrapper_class = get_wrapper_class(read_zoo_entry(config_path("mrf.yml"), env_id))
+    return wrapper_class(gym.make(env_id)) if wrapper_class else gym.make(env_id)
+
+
+def test_each_envs_terms_are_its_entrys_and_give_it_one_single_term_run_each():
+    for env_id, setup in ENVS.items():
+        assert entry_env(env_id).get_wrapper_attr("shaping_names") == setup.shaping_terms, env_id
+        assert reward_selection_methods(env_id) <= set(setup.methods), env_id
+    most = max(len(setup.shaping_terms) for setup in ENVS.values())
+    assert [name for name in METHODS if name.startswith("sac_term")] == [term_method(i) for i in range(most)]
+
+
+@pytest.mark.parametrize("env_id", ["MountainCarContinuousShaped-v1", "RandomWalk-v0"])
+def test_a_single_term_run_adds_exactly_its_term_and_empties_the_shaping(env_id):
+    setup = ENVS[env_id]
+    for term in range(len(setup.shaping_terms)):
+        spec = make_run_spec(env_id, term_method(term), 0, "small", "out")
+        single = {"sb3_mrf.wrappers.SingleShapingWrapper": {"term": term}}
+        entry = read_zoo_entry(config_path("mrf.yml"), env_id).get("env_wrapper") or []
+        if setup.discrete:  # MRF with n = 0 on r_o + f_i
+            assert (spec.algo, os.path.basename(spec.conf)) == ("mrf", "mrf.yml")
+            assert spec.hyperparams["env_wrapper"] == [*entry, single, EMPTY]
+            assert spec.hyperparams["original_reward_auxiliary"] is False
+        else:  # the SAC entry users would run, changed in its reward alone
+            assert (spec.algo, os.path.basename(spec.conf)) == ("sac", "sac_original.yml")
+            assert "env_wrapper" not in read_zoo_entry(spec.conf, env_id)
+            assert spec.hyperparams == {"env_wrapper": [*entry, single]}
+        env, reference = get_wrapper_class(spec.hyperparams)(gym.make(env_id)), entry_env(env_id)
+        assert env.get_wrapper_attr("shaping_names") == ()
+        env.reset(seed=0)
+        reference.reset(seed=0)
+        env.action_space.seed(0)
+        for _ in range(20):
+            action = env.action_space.sample()
+            _, reward, terminated, truncated, info = env.step(action)
+            _, r_o, *_, reference_info = reference.step(action)
+            assert reward == pytest.approx(r_o + reference_info[SHAPING_INFO_KEY][term], abs=1e-6), term
+            assert info[ORIGINAL_REWARD_INFO_KEY] == r_o and info[SHAPING_INFO_KEY].shape == (0,)
+            if terminated or truncated:
+                env.reset()
+                reference.reset()
+
+
+def test_a_term_the_env_lacks_is_refused_naming_its_terms_and_the_fix():
+    problem = r"sac_term3 is not defined on MountainCarContinuousShaped-v1: its mrf\.yml entry has 3 shaping terms"
+    fix = r" \(approach, away, novelty\), so run sac_term0, sac_term1, sac_term2"
+    with pytest.raises(ValueError, match=problem + fix):
+        make_run_spec("MountainCarContinuousShaped-v1", "sac_term3", 0, "small", "out")
+    env = gym.make("MountainCarContinuousShaped-v1")  # without the entry's novelty term: 2
+    for term in (2, -1, 1.0, True):
+        with pytest.raises(
+            ValueError, match=r"emits 2 shaping terms \('approach', 'away'\), give term an index from 0 to 1"
+        ):
+            SingleShapingWrapper(env, term)
+    with pytest.raises(ValueError, match="emits no shaping rewards to add: wrap it in ShapingRewardWrapper"):
+        SingleShapingWrapper(gym.make("Pendulum-v1"), 0)
+
+
+def _curve(*returns: float) -> RunRecord:
+    return RunRecord(np.array([100, 200]), np.array(returns))
+
+
+def test_the_oracle_term_is_the_term_of_the_best_mean_final_return_on_the_seeds_every_term_has(tmp_path):
+    runs = {
+        # speed: the best single seed (90), a mean of 50 over seeds 0-2
+        **{("MountainCarContinuous-v0", "sac_term0", seed): _curve(0.0, r) for seed, r in enumerate([90, 10, 50])},
+        # approach: a mean of 60 over seeds 0-2; seed 3, which speed lacks, is not judged
+        **{("MountainCarContinuous-v0", "sac_term1", seed): _curve(0.0, r) for seed, r in enumerate([60, 60, 60, -99])},
+        # the same final return on every term: the higher AUC, then the lower index, wins
+        ("RandomWalk-v0", "sac_term0", 0): _curve(0.0, 99.8),
+        ("RandomWalk-v0", "sac_term1", 0): _curve(50.0, 99.8),
+        ("RandomWalk-v0", "sac_term2", 0): _curve(50.0, 99.8),
+        ("HopperShaped-v5", "sac_term0", 0): _curve(1.0, 2.0),  # forward alone: no oracle
+        ("HopperShaped-v5", "sac", 0): _curve(1.0, 2.0),
+    }
+    results, notes = with_oracle_term(group_runs(runs))
+    oracle = results[("MountainCarContinuous-v0", ORACLE_TERM)]
+    assert oracle.seeds == [0, 1, 2]
+    np.testing.assert_array_equal(oracle.curves, [[0.0, 60.0]] * 3)
+    np.testing.assert_array_equal(results[("RandomWalk-v0", ORACLE_TERM)].curves, [[50.0, 99.8]])
+    assert ("HopperShaped-v5", ORACLE_TERM) not in results
+    assert notes == [
+        "HopperShaped-v5: no oracle_term (no finished run of sac_term1, sac_term2)",
+        "MountainCarContinuous-v0: oracle_term is sac_term1 (approach); mean final (AUC) over 3 seeds: speed 50.0 "
+        "(25.0), approach 60.0 (30.0)",
+        "RandomWalk-v0: oracle_term is sac_term1 (leave_left); mean final (AUC) over 1 seeds: approach 99.8 (49.9), "
+        "leave_left 99.8 (74.9), away 99.8 (74.9)",
+    ]
+    rows = summarise(results)
+    assert [row["method"] for row in rows if row["env"] == "MountainCarContinuous-v0"] == [
+        "sac_term0",
+        "sac_term1",
+        ORACLE_TERM,
+    ]
+    write_tables(rows, [], str(tmp_path), oracle=notes)
+    summary = Path(tmp_path, "summary.md").read_text()
+    assert "| MountainCarContinuous-v0 | oracle_term | 3 | 200 | 60.0 [60.0, 60.0] |" in summary
+    assert f"- {notes[1]}" in summary
+
+
+def test_orso_yml_is_each_box_envs_sac_entry_with_the_terms_mrf_gets():
+    orso, sac = read_zoo_config(config_path("orso.yml")), read_zoo_config(config_path("sac_original.yml"))
+    assert sorted(orso) == sorted(env_id for env_id, setup in ENVS.items() if not setup.discrete)
+    for env_id, entry in orso.items():
+        shaping = read_zoo_entry(config_path("mrf.yml"), env_id).get("env_wrapper")
+        assert entry == {**sac[env_id], "round_steps": 1000, **({"env_wrapper": shaping} if shaping else {})}, env_id
+    with pytest.raises(ValueError, match="orso needs Box actions, HungryThirsty-v0 has Discrete actions"):
+        make_run_spec("HungryThirsty-v0", "orso", 0, "small", "out")
+
+
+def test_a_tiny_orso_run_trains_through_the_zoo_and_saves_its_model(tmp_path):
+    spec = make_run_spec("MountainCarContinuousShaped-v1", "orso", 0, "small", str(tmp_path))
+    assert (spec.algo, os.path.basename(spec.conf)) == ("orso", "orso.yml")
+    spec.n_timesteps, spec.eval_freq, spec.eval_episodes = 300, 150, 1
+    spec.hyperparams |= {"learning_starts": 100, "batch_size": 64, "policy_kwargs": {"net_arch": [16]}}
+    assert run_one(spec)[1] == "done"
+    model = ORSO.load(os.path.join(spec.run_dir, f"{spec.env_id}.zip"), device="cpu")
+    assert tuple(model.term_names) == ("approach", "away", "novelty")  # the entry's terms, one learner each
+    assert model.num_timesteps == 300
+    assert [list(r) for r in model.rounds] == [[0, 300]]  # no 999-step episode ended: one round, the first learner's
+    np.testing.assert_array_equal(np.load(os.path.join(spec.run_dir, "evaluations.npz"))["timesteps"], [150, 300])
+    [row] = summarise(group_runs(collect([spec])))
+    assert (row["env"], row["method"], row["seeds"], row["steps"]) == ("MountainCarContinuousShaped-v1", "orso", 1, 300)

@@ -29,7 +29,9 @@ Modules, each importing only those after it:
 - ``plots``: the figures
 - ``methods`` (the env and method table, one zoo run per key) and ``records`` (a finished run and the
   statistics on it), imported by the others
+- ``orso``: the algorithm of the ``orso`` baseline (``--algo orso``), which imports none of the others
 
 What a zoo run itself imports by name (the wrapper and callbacks named in ``--hyperparams``) is in the library,
-``sb3_mrf.wrappers`` and ``sb3_mrf.callbacks``, so a run never imports the harness.
+``sb3_mrf.wrappers`` and ``sb3_mrf.callbacks``, so a run never imports the harness; an ``orso`` run imports
+``orso`` alone, a baseline rather than the product.
 """

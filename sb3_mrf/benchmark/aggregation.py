@@ -1,9 +1,9 @@
 """The benchmark's tables, archive and figures from the finished runs of an ``--out`` folder.
 
 ``aggregate`` writes ``summary.md``/``summary.csv`` (final and area-under-curve IQM with 95% stratified-bootstrap
-CIs from ``rliable``, and the fraction of solved seeds), ``lambda.md``/``lambda.csv``, ``report.csv`` and
-``verdicts.md`` (each MRF run's final shaping report, and its verdicts counted over seeds), the ``raw.npz`` archive
-and the figures of ``sb3_mrf.benchmark.plots``.
+CIs from ``rliable``, and the fraction of solved seeds; with the oracle single term's row, ``with_oracle_term``),
+``lambda.md``/``lambda.csv``, ``report.csv`` and ``verdicts.md`` (each MRF run's final shaping report, and its
+verdicts counted over seeds), the ``raw.npz`` archive and the figures of ``sb3_mrf.benchmark.plots``.
 """
 
 import csv
@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_mrf.benchmark.methods import ALL_METHODS, ENVS, RunKey, RunSpec, is_finished
+from sb3_mrf.benchmark.methods import ENVS, ORACLE_TERM, ROW_ORDER, RunKey, RunSpec, is_finished, term_method
 from sb3_mrf.benchmark.plots import plot_all
 from sb3_mrf.benchmark.records import (
     MethodResult,
@@ -92,6 +92,57 @@ def group_runs(runs: dict[RunKey, RunRecord]) -> dict[tuple[str, str], MethodRes
     return results
 
 
+def with_oracle_term(
+    results: dict[tuple[str, str], MethodResult],
+) -> tuple[dict[tuple[str, str], MethodResult], list[str]]:
+    """
+    ``results`` with the oracle single term's row, ``oracle_term``, on each env where every ``sac_term<i>`` of its
+    entry has finished runs, and a line per env with any such run: the term chosen, or why there is no row.
+
+    The rule: every ``sac_term<i>`` of the env is judged on the seeds that all of them finished, and the one with the
+    highest mean final return on ``r_o`` (the last evaluation's) over those seeds is chosen, ties broken by the higher
+    mean AUC, then by the lower ``i``. The row is the chosen term's runs on those seeds: one term for every seed,
+    picked on the very runs it reports, so it is the best a user who knew beforehand which single term helps could do
+    (an optimistic baseline). It has no diagnostics of its own: they are its ``sac_term<i>``'s.
+    """
+    results = dict(results)
+    notes = []
+    for env_id in sorted({env for env, _ in results}):
+        terms = ENVS[env_id].shaping_terms
+        found = [results.get((env_id, term_method(i))) for i in range(len(terms))]
+        missing = [term_method(i) for i, result in enumerate(found) if result is None]
+        if len(missing) == len(terms):
+            continue
+        seeds = sorted(set.intersection(*(set(result.seeds) for result in found if result is not None)))
+        if missing or not seeds:
+            why = f"no finished run of {', '.join(missing)}" if missing else "no seed that every term's run has"
+            notes.append(f"{env_id}: no {ORACLE_TERM} ({why})")
+            continue
+        curves = [result.curves[[result.seeds.index(seed) for seed in seeds]] for result in found]
+        finals = [float(c[:, -1].mean()) for c in curves]
+        aucs = [float(area_under_curve(c).mean()) for c in curves]
+        best = max(range(len(terms)), key=lambda i: (finals[i], aucs[i], -i))
+        chosen = found[best]
+        dense = chosen.dense_final
+        results[(env_id, ORACLE_TERM)] = MethodResult(
+            env_id=env_id,
+            method=ORACLE_TERM,
+            seeds=seeds,
+            timesteps=chosen.timesteps,
+            curves=curves[best],
+            diagnostics=[],
+            dense_final=None if dense is None else dense[[chosen.seeds.index(seed) for seed in seeds]],
+        )
+        judged = ", ".join(
+            f"{term} {final:.1f} ({auc:.1f})" for term, final, auc in zip(terms, finals, aucs, strict=True)
+        )
+        notes.append(
+            f"{env_id}: {ORACLE_TERM} is {term_method(best)} ({terms[best]}); mean final (AUC) over {len(seeds)} "
+            f"seeds: {judged}"
+        )
+    return results, notes
+
+
 def summarise(results: dict[tuple[str, str], MethodResult]) -> list[dict[str, Any]]:
     """One row per (env, method): final and AUC IQM with CIs, and the solve fraction."""
     rows = []
@@ -124,8 +175,8 @@ def summarise(results: dict[tuple[str, str], MethodResult]) -> list[dict[str, An
                 "dense_final_ci_high": dense[2],
             }
         )
-    order = {m: i for i, m in enumerate(ALL_METHODS)}
-    return sorted(rows, key=lambda row: (row["env"], order.get(row["method"], 99)))
+    order = {m: i for i, m in enumerate(ROW_ORDER)}
+    return sorted(rows, key=lambda row: (row["env"], order.get(row["method"], len(order))))
 
 
 def lambda_rows(results: dict[tuple[str, str], MethodResult], small: float = 0.1) -> list[dict[str, Any]]:
@@ -215,9 +266,17 @@ def _fmt(value: Any) -> str:
 
 
 def write_tables(
-    rows: list[dict[str, Any]], lambdas: list[dict[str, Any]], out: str, report: Sequence[dict[str, Any]] = ()
+    rows: list[dict[str, Any]],
+    lambdas: list[dict[str, Any]],
+    out: str,
+    report: Sequence[dict[str, Any]] = (),
+    oracle: Sequence[str] = (),
 ) -> None:
-    """``summary.csv``/``summary.md``, ``lambda.csv``/``lambda.md``, ``report.csv`` and ``verdicts.md`` in ``out``."""
+    """
+    ``summary.csv``/``summary.md``, ``lambda.csv``/``lambda.md``, ``report.csv`` and ``verdicts.md`` in ``out``.
+
+    :param oracle: ``with_oracle_term``'s lines, listed under the summary table
+    """
     os.makedirs(out, exist_ok=True)
     for name, table in (("summary", rows), ("lambda", lambdas), ("report", report)):
         if not table:
@@ -249,6 +308,9 @@ def write_tables(
             for row in rows
             if not np.isnan(row["dense_final_iqm"])
         ]
+    if oracle:
+        lines += ["", f"{ORACLE_TERM}: the sac_term<i> of the best mean final return on r_o (ties: mean AUC):", ""]
+        lines += [f"- {line}" for line in oracle]
     with open(os.path.join(out, "summary.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
     for name, table in (("lambda", lambdas), ("verdicts", verdict_counts(list(report)))):
@@ -343,9 +405,9 @@ def aggregate(specs: Sequence[RunSpec], out: str) -> tuple[list[dict[str, Any]],
     """
     archive = read_archive(out)
     runs = collect(specs, archive)
-    results = group_runs(runs)
+    results, oracle = with_oracle_term(group_runs(runs))
     rows, lambdas = summarise(results), lambda_rows(results)
-    write_tables(rows, lambdas, out, report_rows(runs))
+    write_tables(rows, lambdas, out, report_rows(runs), oracle)
     write_raw(group_runs(archive | runs), out)
     plot_all(results, out)
     return rows, lambdas

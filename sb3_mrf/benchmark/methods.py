@@ -26,6 +26,8 @@ class EnvSetup:
     :param eval_episodes: episodes per evaluation (all policies are deterministic)
     :param solve_threshold: a seed solves the task when its final evaluation return is at least this
     :param discrete: Discrete actions: SAC-based baselines run as MRF with n = 0
+    :param shaping_terms: the names of the shaping terms of the env's ``mrf.yml`` entry, in order: one ``sac_term<i>``
+        run per term, and ORSO's learners (``tests/test_benchmark.py`` checks them against the env the entry builds)
     :param potential: dotted path of a state potential for ``sac_pbrs`` on a discrete env (None: absent)
     :param methods: the methods of the ``paper`` suite on this env
     :param dense_return: also evaluate pi_o on ``r_o + sum_i f_i`` (Lunar Lander: gymnasium's own return)
@@ -42,6 +44,7 @@ class EnvSetup:
     eval_episodes: int
     solve_threshold: float | None
     discrete: bool
+    shaping_terms: tuple[str, ...]
     potential: str | None = None
     methods: tuple[str, ...] = ()
     dense_return: bool = False
@@ -104,6 +107,9 @@ MRF_CONF = "mrf.yml"
 EMPTY_SHAPING = "sb3_mrf.wrappers.EmptyShapingWrapper"
 SUMMED_SHAPING = "sb3_mrf.wrappers.SummedShapingWrapper"
 NOVELTY_WRAPPER = "sb3_mrf.shaping_sets.CountNoveltyShaping"
+SINGLE_SHAPING = "sb3_mrf.wrappers.SingleShapingWrapper"
+# The aggregation's row of the oracle single term: per env, the sac_term<i> it selects (aggregation.with_oracle_term)
+ORACLE_TERM = "oracle_term"
 
 
 def mrf_entry(hyperparams: Hyperparams = NO_OVERRIDES) -> Recipe:
@@ -171,6 +177,44 @@ def novelty_bonus_wrappers(env_id: str) -> list[Any]:
     if not novelty:
         raise ValueError(f"sac_novelty adds the novelty term of mrf.yml's entry, and {env_id}'s adds none")
     return [EMPTY_SHAPING, *novelty, SUMMED_SHAPING]
+
+
+def term_method(term: int) -> str:
+    """The name of the oracle single term's run on term ``term`` of the env's ``mrf.yml`` entry."""
+    return f"sac_term{term}"
+
+
+def single_term_wrappers(term: int) -> Callable[[str, EnvSetup], list[Any]]:
+    """
+    The ``env_wrapper`` list of ``sac_term<term>``: ``mrf.yml``'s entry's, then ``SingleShapingWrapper`` adding its
+    term ``term`` to the reward and emptying the shaping. A ValueError where the entry has fewer terms names them.
+    """
+
+    def wrappers(env_id: str, setup: EnvSetup) -> list[Any]:
+        terms = setup.shaping_terms
+        if term >= len(terms):
+            defined = ", ".join(term_method(i) for i in range(len(terms)))
+            raise ValueError(
+                f"{term_method(term)} is not defined on {env_id}: its mrf.yml entry has {len(terms)} shaping terms "
+                f"({', '.join(terms)}), so run {defined}"
+            )
+        return [*entry_wrappers(env_id), {SINGLE_SHAPING: {"term": term}}]
+
+    return wrappers
+
+
+def single_term_method(term: int) -> Method:
+    """
+    ``sac_term<term>``: SAC on ``r_o + f_term`` with the env's ``sac_original.yml`` entry unchanged but for the reward
+    (Discrete: MRF with n = 0 from ``mrf.yml``'s), one of the runs that ``oracle_term`` selects among.
+    """
+    wrappers = single_term_wrappers(term)
+    return Method(
+        term_method(term),
+        f"SAC on r_o + f_{term}, term {term} of mrf.yml's entry (Discrete: MRF with n = 0); oracle_term: the best term",
+        Recipe("sac", "sac_original.yml", lambda env_id, setup: {"env_wrapper": wrappers(env_id, setup)}),
+        single_reward_mrf(wrappers),
+    )
 
 
 METHODS: dict[str, Method] = {
@@ -246,9 +290,14 @@ METHODS: dict[str, Method] = {
             Recipe("tqc", "tqc_original.yml"),
             actions="Box",
         ),
+        Method(
+            "orso",
+            "ORSO-style online selection: UCB1 shares the steps among SAC learners on r_o + f_i, one per term",
+            Recipe("orso", "orso.yml"),
+            actions="Box",
+        ),
     )
 }
-ALL_METHODS = tuple(METHODS)
 
 BASELINES = ("sac", "sac_rs", "sac_pbrs")
 # The paper's three MRF variants, on every env
@@ -262,11 +311,20 @@ MOUNTAIN_CAR = EnvSetup(
     eval_episodes=5,
     solve_threshold=90.0,
     discrete=False,
+    shaping_terms=("speed", "approach"),  # the zoo's id; the paper's task has its own
     methods=(*BASELINES, *PAPER_METHODS, "mrf_reg_kl1", *TRANSFER_METHODS, "sac_gsde", "tqc"),
     # Under Eq. 8 (kl_coef 1) pi_o did not follow the speed policy, which scored 93-98 while pi_o stayed at 0; the
     # mrf.yml entries set 100 until MRF's default, which has no KL term, replaced the paper's form there
     paper_form_hyperparams={"kl_coef": 100.0},
 )
+
+
+def with_reward_selection(setup: EnvSetup) -> EnvSetup:
+    """``setup`` with the oracle single term's runs, one per term of its entry, and, on Box actions, ORSO."""
+    terms = tuple(term_method(term) for term in range(len(setup.shaping_terms)))
+    return replace(setup, methods=(*setup.methods, *(() if setup.discrete else ("orso",)), *terms))
+
+
 ENVS: dict[str, EnvSetup] = {
     # Goal: +100 at S_G, -0.1 per step, so any return above 90 reached the goal (the best is 99.8).
     "RandomWalk-v0": EnvSetup(
@@ -275,6 +333,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=2,
         solve_threshold=90.0,
         discrete=True,
+        shaping_terms=("approach", "leave_left", "away"),
         potential="sb3_mrf.shaping_sets.random_walk_potential",
         methods=(*BASELINES, *PAPER_METHODS, *TRANSFER_METHODS, "dqn"),
     ),
@@ -286,6 +345,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=None,
         discrete=True,
+        shaping_terms=("consume", "count_norm", "singh_optimal", "food_distance", "water_distance", "novelty"),
         methods=("sac", "sac_rs", "sac_novelty", *PAPER_METHODS, "mrf_5", *TRANSFER_METHODS, "dqn"),
         paper_form_hyperparams={"env_wrapper": None},
     ),
@@ -295,6 +355,7 @@ ENVS: dict[str, EnvSetup] = {
     # mrf.yml's entry of the paper's task adds a novelty term, as Hungry-Thirsty's does
     "MountainCarContinuousShaped-v1": replace(
         MOUNTAIN_CAR,
+        shaping_terms=("approach", "away", "novelty"),
         methods=(*MOUNTAIN_CAR.methods, "sac_novelty"),
         paper_form_hyperparams={**MOUNTAIN_CAR.paper_form_hyperparams, "env_wrapper": None},
     ),
@@ -306,6 +367,7 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=50.0,
         discrete=False,
+        shaping_terms=("summed",),
         methods=(*BASELINES, *PAPER_METHODS, *TRANSFER_METHODS, "tqc"),
         dense_return=True,
         small_hyperparams={"learning_starts": 2_000},
@@ -319,10 +381,21 @@ ENVS: dict[str, EnvSetup] = {
         eval_episodes=5,
         solve_threshold=2500.0,
         discrete=False,
+        shaping_terms=("forward", "healthy", "ctrl"),
         methods=(*BASELINES, *PAPER_METHODS, *TRANSFER_METHODS, "mrf_default_2q", "tqc"),
         small_hyperparams={"learning_starts": 2_000},
     ),
 }
+# Every env's oracle single term runs, one per term of its entry, and ORSO on Box actions
+ENVS = {env_id: with_reward_selection(setup) for env_id, setup in ENVS.items()}
+# The oracle single term's runs, as many as the entry with the most terms has (Hungry-Thirsty's 6)
+METHODS |= {
+    method.name: method
+    for method in map(single_term_method, range(max(len(setup.shaping_terms) for setup in ENVS.values())))
+}
+ALL_METHODS = tuple(METHODS)
+# The tables' and figures' order: the methods, then the oracle single term's row
+ROW_ORDER = (*ALL_METHODS, ORACLE_TERM)
 # What answers "does transfer beat the baselines": the SAC baselines, the paper's form and MRF's default, with the
 # tuned single-reward learner of the env's action space, DQN (Discrete) or TQC (Box)
 TRANSFER_SUITE_METHODS = (*BASELINES, "mrf_paper", "mrf_default", "dqn", "tqc")

@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sb3_mrf.benchmark.methods import ALL_METHODS, ENVS
+from sb3_mrf.benchmark.methods import ENVS, ROW_ORDER
 from sb3_mrf.benchmark.records import MethodResult, iqm_curve_with_ci
 
 
@@ -73,7 +73,7 @@ def _plot_per_component(env_id: str, results: list[MethodResult], key: str, ylab
 
 def plot_all(results: dict[tuple[str, str], MethodResult], out: str) -> list[str]:
     """Every figure of every env in ``results``, into ``out``; returns the paths written."""
-    order = {m: i for i, m in enumerate(ALL_METHODS)}
+    order = {m: i for i, m in enumerate(ROW_ORDER)}
     paths = []
     for env_id in sorted({env for env, _ in results}):
         env_results = sorted((r for (e, _), r in results.items() if e == env_id), key=lambda r: order[r.method])
