@@ -518,18 +518,52 @@ def test_learning_with_the_episode_return_bound_keeps_random_walks_goal_returns_
     assert shares and all(0.0 <= share <= 1.0 for share in shares)
 
 
+@pytest.fixture(scope="module")
+def generated_box_task_run() -> tuple[MRF, ShapingReport]:
+    """
+    MRF's default on generated task 2 with Box actions (a helpful and an adverse term) at the benchmark's settings:
+    SAC on ``r_o`` alone never reached its goal in 20k steps (``results/shaping_tasks_dev_c``).
+    """
+    task = make_shaping_task(2, "box")
+    assert task.unwrapped.term_kinds == ("helpful", "adverse")
+    model = MRF("MlpPolicy", task, policy_kwargs=dict(net_arch=[64, 64]), learning_starts=1000, seed=0)
+    model.learn(GENERATED_TASK_STEPS)
+    return model, model.shaping_report(eval_env=make_shaping_task(2, "box"), n_eval_episodes=1)
+
+
+GENERATED_TASK_STEPS = 10_000
+
+
+@pytest.mark.slow
+def test_pi_o_follows_the_auxiliary_that_found_the_goal_within_a_fifth_of_the_budget(generated_box_task_run):
+    model, report = generated_box_task_run
+    first_goal = model.behaviour_schedule.successes.first_step  # [C]: helpful, adverse, pi_o
+    assert first_goal[0] < first_goal[-1], "the helpful term's policy should reach the goal first"
+    assert first_goal[-1] - first_goal[0] <= 0.2 * GENERATED_TASK_STEPS
+    assert report.target_return > 90  # and pi_o ends at the goal: +100 less its steps' cost
+
+
+@pytest.mark.slow
+def test_the_report_credits_the_term_that_taught_and_calls_the_adverse_one_adverse(generated_box_task_run):
+    _, report = generated_box_task_run
+    helpful, adverse = report.rows
+    assert helpful.goals_before_target >= 1 and helpful.verdict in ("helpful", "absorbed")
+    assert adverse.verdict == "adverse"
+
+
 # ------------------------------------------------------------------- the shaping report
 
 
-def test_verdict_thresholds():
-    assert verdict(preferred=0.5, guide_share=0.5, similarity=-0.5) == "adverse"
-    assert verdict(preferred=0.06, guide_share=0.0, similarity=0.0) == "helpful"
-    assert verdict(preferred=0.0, guide_share=0.06, similarity=0.0) == "helpful"
-    assert verdict(preferred=0.0, guide_share=0.0, similarity=0.3) == "helpful"
-    assert verdict(preferred=0.0, guide_share=0.0, similarity=0.1) == "unused"
-    assert verdict(preferred=0.0, guide_share=0.0, similarity=float("nan")) == "unused"
-    assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, acting_lead_t=2.5) == "helpful"
-    assert verdict(preferred=0.0, guide_share=0.0, similarity=0.0, acting_lead_t=1.5) == "unused"
+def test_verdict_thresholds_in_their_order():
+    # verdict(similarity, return_on_r_o, target_return, acting_lead_t, goals_before_target, goal_share, reached)
+    assert verdict(0.9, 99.0, 99.0, 0.0, 1, 0.1, True) == "absorbed"  # taught: its policy reached the goal first
+    assert verdict(-0.9, -10.0, 99.0, -5.0, 1, 0.1, True) == "absorbed"  # which outranks everything below
+    assert verdict(-0.5, -10.0, -10.0, 0.0, 0, math.nan, False) == "adverse"  # against Q_o, where nothing solved
+    assert verdict(0.0, -10.0, 99.0, 0.0, 0, 0.0, True) == "adverse"  # far below pi_o, never at the goal
+    assert verdict(0.0, 0.0, 0.0, 2.5, 0, 0.1, True) == "helpful"  # its segments earned more than pi_o's
+    assert verdict(0.0, 0.0, 0.0, 1.5, 0, 0.1, True) == "unused"  # not at the 5% level
+    assert verdict(0.9, 99.0, 99.0, 0.0, 0, 0.1, True) == "unused"  # agreeing with Q_o is no longer helpful
+    assert verdict(float("nan"), acting_lead_t=0.0) == "unused"  # a NaN similarity is not adverse
 
 
 def test_the_printed_report_shows_the_lead_with_its_t_and_nan_where_nothing_was_scheduled():
@@ -549,12 +583,10 @@ def test_the_printed_report_shows_the_lead_with_its_t_and_nan_where_nothing_was_
 
 
 def test_a_term_whose_policy_reached_the_goal_first_taught_and_is_absorbed_once_pi_o_does():
-    taught = dict(preferred=0.0, guide_share=0.0, similarity=0.0, goals_before_target=3)
+    taught = dict(similarity=0.0, goals_before_target=1, goal_share=0.2)
     assert verdict(**taught, target_reached_goal=True) == "absorbed"
     assert verdict(**taught, target_reached_goal=False) == "helpful"  # still the only way to the goal
-    assert verdict(**{**taught, "goals_before_target": 2}, target_reached_goal=True) == "unused"  # under the count
-    # It outranks the critics' disagreement: its policy did reach the task's own goal
-    assert verdict(0.0, 0.0, -0.5, -1.0, 99.8, goals_before_target=5, target_reached_goal=True) == "absorbed"
+    assert verdict(**{**taught, "goals_before_target": 0}, target_reached_goal=True) == "unused"  # pi_o was first
 
 
 def test_successes_count_which_component_reached_the_goal_and_who_was_first():
@@ -572,35 +604,40 @@ def test_successes_count_which_component_reached_the_goal_and_who_was_first():
 
 
 def test_a_policy_that_acted_better_than_pi_o_is_helpful_after_pi_o_caught_up():
-    # Mountain Car's speed once pi_o solves: no state prefers it, but its segments reached the goal first.
-    assert verdict(0.0, 0.0, -0.05, return_on_r_o=96.4, target_return=96.7, acting_lead_t=3.0) == "helpful"
+    # Random Walk's approach: pi_o finds the goal by itself, but the term's segments earned more than pi_o's.
+    assert verdict(-0.05, return_on_r_o=96.4, target_return=96.7, acting_lead_t=3.0, goal_share=0.1) == "helpful"
     # A lead does not overrule adverse: its critic points against Q_o and its policy scores below pi_o.
-    assert verdict(0.0, 0.0, -0.5, return_on_r_o=-1.0, target_return=99.8, acting_lead_t=3.0) == "adverse"
+    assert verdict(-0.5, return_on_r_o=-1.0, target_return=99.8, acting_lead_t=3.0, target_reached_goal=True) == (
+        "adverse"
+    )
 
 
-def test_a_term_whose_policy_scores_as_pi_o_does_is_not_called_adverse_for_its_similarity():
+def test_a_term_whose_policy_solves_as_pi_o_does_is_not_called_adverse_for_its_similarity():
     # Mountain Car's approach on a solved seed: 93.3 on r_o beside pi_o's 96.1, similarity -0.31.
-    assert verdict(0.0, 0.0, -0.31, return_on_r_o=93.3, target_return=96.1) == "unused"
-    assert verdict(0.0, 0.0, -0.31, return_on_r_o=80.0, target_return=96.1) == "adverse"  # 10% below: adverse
-    assert verdict(0.0, 0.0, -0.31, return_on_r_o=-1.0, target_return=99.8) == "adverse"  # Random Walk's away
-    assert verdict(0.0, 0.0, -0.31, return_on_r_o=-5.0, target_return=-4.6) == "unused"  # within 10% of a loss
-    assert verdict(0.0, 0.0, -0.31, return_on_r_o=float("nan"), target_return=96.1) == "adverse"  # not evaluated
+    solved = dict(target_return=96.1, goal_share=0.2, target_reached_goal=True)
+    assert verdict(-0.31, return_on_r_o=93.3, **solved) == "unused"
+    assert verdict(-0.31, return_on_r_o=80.0, **solved) == "adverse"  # 10% below: adverse
+    assert verdict(-0.31, return_on_r_o=float("nan"), **solved) == "adverse"  # not evaluated
+    # Where pi_o has not reached the goal, scoring as it does is no defence: both failed
+    assert verdict(-0.31, return_on_r_o=-7.5, target_return=-7.5, target_reached_goal=False) == "adverse"
 
 
-def test_a_term_whose_policy_scores_far_below_pi_o_and_taught_nothing_is_adverse():
+def test_a_term_whose_policy_scores_far_below_pi_o_and_never_reached_the_goal_is_adverse():
     # Mountain Car's away, |x_goal - x'|, on seed 0 of the benchmark: its policy stays far from the goal
-    assert verdict(0.0, 0.0, -0.12, return_on_r_o=-5.97, target_return=97.0) == "adverse"
-    assert verdict(0.0, 0.0, -0.12, return_on_r_o=93.31, target_return=97.0) == "unused"  # approach there
-    assert verdict(0.0, 0.0, -0.12, return_on_r_o=50.0, target_return=97.0) == "unused"  # half of pi_o's: not far
-    assert verdict(0.0, 0.0, -0.12, return_on_r_o=-160.0, target_return=-100.0) == "adverse"  # a loss 60% larger
-    assert verdict(0.0, 0.0, -0.12, return_on_r_o=float("nan"), target_return=97.0) == "unused"  # not evaluated
-    # What a term taught, or a critic that agrees with Q_o's, outweighs its own policy's return
-    assert verdict(0.0, 1.0, -0.12, return_on_r_o=-66.8, target_return=97.0) == "helpful"  # a novelty term that guided
-    assert verdict(0.0, 0.0, 0.3, return_on_r_o=-5.97, target_return=97.0) == "helpful"
-    assert verdict(0.0, 0.0, -0.12, return_on_r_o=-5.97, target_return=97.0, acting_lead_t=2.0) == "helpful"
+    solved = dict(target_return=97.0, target_reached_goal=True)
+    assert verdict(-0.12, return_on_r_o=-5.97, goal_share=0.0, **solved) == "adverse"
+    assert verdict(-0.12, return_on_r_o=93.31, goal_share=0.0, **solved) == "unused"  # approach there
+    assert verdict(-0.12, return_on_r_o=50.0, goal_share=0.0, **solved) == "unused"  # half of pi_o's: not far
+    assert verdict(-0.12, return_on_r_o=-160.0, target_return=-100.0, goal_share=0.0) == "adverse"  # 60% worse
+    assert verdict(-0.12, return_on_r_o=float("nan"), goal_share=0.0, **solved) == "unused"  # not evaluated
+    # A policy whose acting did reach the goal in training has not learnt it yet; it did not move its optimum away
+    assert verdict(-0.12, return_on_r_o=-10.0, goal_share=0.03, **solved) == "unused"
+    # No goal reached at all (NaN share): its return says nothing of where its optimum lies
+    assert verdict(-0.12, return_on_r_o=-10.0, target_return=-10.0, goal_share=math.nan) == "unused"
+    assert verdict(-0.12, return_on_r_o=-5.97, goal_share=0.0, acting_lead_t=2.0, **solved) == "adverse"
 
 
-def test_random_walks_shaping_report_calls_away_adverse_and_approach_helpful(capsys):
+def test_random_walks_shaping_report_calls_approach_helpful_and_away_not(capsys):
     from sb3_mrf import LambdaLoggerCallback
 
     model = MRF(
@@ -615,11 +652,12 @@ def test_random_walks_shaping_report_calls_away_adverse_and_approach_helpful(cap
     assert "Shaping report" in printed and "away" in printed  # printed at the end of training
     report = model.shaping_report(eval_env=gym.make("RandomWalk-v0"), n_eval_episodes=1)
     verdicts = {row.name: row.verdict for row in report.rows}
-    assert verdicts["away"] == "adverse"
     assert verdicts["approach"] == "helpful"
+    # In 600 steps with [32] nets, away's policy at its mode reached the goal on this seed, and its row says unused;
+    # the slow test below asks for adverse on 4 of 5 seeds at the zoo entry's settings.
+    assert verdicts["away"] in ("adverse", "unused")
     rows = {row.name: row for row in report.rows}
     assert rows["approach"].return_on_r_o == pytest.approx(99.8)  # 3 steps right: +100 - 0.1 - 0.1
-    assert rows["away"].return_on_r_o < 0  # it walks to S_L
     assert 0 < sum(row.acting_share for row in report.rows) < 0.6
     assert str(report).splitlines()[0].startswith("Shaping report (pi_o's return on r_o:")
 
@@ -663,8 +701,8 @@ def test_before_any_gradient_step_every_row_says_not_measured(capsys):
     model.learn(0, callback=LambdaLoggerCallback())
     assert "not measured" in capsys.readouterr().out  # the report printed at the end of training
     assert [row.verdict for row in model.shaping_report().rows] == ["not measured"] * 3
-    assert verdict(float("nan"), 0.0, float("nan")) == "not measured"  # a guide share of 0 measures nothing
-    assert verdict(float("nan"), 0.2, float("nan")) == "helpful"  # one measured column is evidence
+    assert verdict(float("nan"), acting_lead_t=float("nan")) == "not measured"  # neither critic nor segments
+    assert verdict(float("nan"), acting_lead_t=2.0) == "helpful"  # one measured column is evidence
 
 
 @pytest.mark.parametrize("transfer", ["guided", "paper"])

@@ -24,7 +24,7 @@ from sb3_mrf.benchmark.records import (
     iqm_with_ci,
     solve_fraction,
 )
-from sb3_mrf.mrf.report import REPORT_COLUMNS, VERDICTS, verdict
+from sb3_mrf.mrf.report import REPORT_COLUMNS, VERDICTS, verdict_of_evidence
 
 # The final shaping report in diagnostics.npz (BenchmarkDiagnosticsCallback): one value per auxiliary component
 # for each column, and pi_o's own return
@@ -231,16 +231,8 @@ def report_rows(runs: dict[RunKey, RunRecord]) -> list[dict[str, Any]]:
             }
             recorded = row["verdict"]
             if not np.isnan(target_return):
-                row["verdict"] = verdict(
-                    row["preferred"],
-                    row["guide_share"],
-                    row["similarity"],
-                    return_on_r_o=row["return_on_r_o"],
-                    target_return=target_return,
-                    acting_lead_t=row["acting_lead_t"],
-                    goals_before_target=row["goals_before_target"],
-                    target_reached_goal=bool(np.isfinite(diagnostics.get(REPORT_TARGET_FIRST_GOAL, np.nan))),
-                )
+                reached = bool(np.isfinite(diagnostics.get(REPORT_TARGET_FIRST_GOAL, np.nan)))
+                row["verdict"] = verdict_of_evidence(row, target_return, reached)
             rows.append(
                 {"env": env_id, "method": method, "seed": seed, "term": str(term), **row}
                 | {"recorded_verdict": recorded, "target_return": target_return}

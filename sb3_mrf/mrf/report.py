@@ -7,31 +7,38 @@ from dataclasses import dataclass, fields
 import numpy as np
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-# A term is "adverse" when its critic's action gradient points against Q_o's: mean cosine at most this, unless
-# its own policy scores on r_o within RETURN_TOLERANCE (relative) of pi_o's. Once pi_o solves a task no state
-# prefers a term, and a local disagreement of critics does not make a term whose policy also solves it adverse.
+# The verdict's thresholds. They were chosen on generated tasks whose terms' kinds are known
+# (sb3_mrf.envs.shaping_tasks, development task seeds 0-9, both action spaces; docs/results.md, "Generated tasks"), so
+# they are calibrated on the runs they were chosen on until the held-out task seeds (50-99) have run. In the order the
+# verdict applies them:
+#
+# A term "taught" when its policy reached the goal (an episode ending at a terminal step with r_o > 0) at least
+# TEACHING_GOALS times before pi_o first did: those transitions were in the replay that pi_o learned from. It is
+# "absorbed" once pi_o reaches the goal too, and "helpful" while pi_o does not. On those tasks a helpful term's policy
+# was first on 11 of the 12 tasks with one, and one noise term's on one task (3 asked for more and missed 9 of 12).
+TEACHING_GOALS = 1
+# A term is "adverse" when its critic's action gradient points against Q_o's: mean cosine at most
+# ADVERSE_SIMILARITY, unless pi_o reached the goal and its own policy scores on r_o within RETURN_TOLERANCE
+# (relative) of pi_o's: once pi_o solves a task, a local disagreement of critics does not make a term whose policy
+# solves it too adverse (Mountain Car's approach: 93.3 beside pi_o's 96.1, at similarity -0.31).
 ADVERSE_SIMILARITY = -0.2
 RETURN_TOLERANCE = 0.1
-# A term is also "adverse" when nothing marks it helpful (below) and its own policy scores on r_o less than pi_o's by
-# more than this fraction of |pi_o's return|. Eq. 6 trains that policy on r_o + f_i from pi_o's buffer: far below pi_o
-# on r_o, f_i moved its optimum off the task's. Mountain Car's away (|x_goal - x'|): -6 beside pi_o's 97, similarity
-# -0.12, which the gradient alone reads as unused.
+# A term is also "adverse" when its own policy scores on r_o less than pi_o's by more than ADVERSE_RETURN_GAP of
+# |pi_o's return| and its acting never ended an episode at the goal, while some policy's did. Eq. 6 trains that
+# policy on r_o + f_i from the buffer pi_o learns from: far below pi_o on r_o and never at the goal, f_i moved its
+# optimum off the task's (Mountain Car's away, |x_goal - x'|: -6 beside pi_o's 97, at similarity -0.12). A policy
+# that did reach the goal in training and fails at the end has not learnt the task yet: a noise term's, whose
+# optimum is the task's, did on 2 of the 3 generated tasks where its final return was that low.
 ADVERSE_RETURN_GAP = 0.5
-# A term is "helpful" when not adverse and Q_o prefers its action to pi_o's, or its policy guided pi_o, on at
-# least this share of states, or when its critic's action gradient agrees with Q_o's: mean cosine at least
-# HELPFUL_SIMILARITY, or when its policy's acting segments earned more r_o beyond Q_o's value of pi_o than
-# pi_o's own did, with Welch's t at least HELPFUL_LEAD_T, the one-sided 5% level of "earned more"
-# (SegmentAdvantages). The last is the only one that outlives the teaching: once pi_o has learnt what a term's
-# policy reached, no state prefers that term any more.
+# A term is "helpful" when its policy's acting segments earned more r_o beyond Q_o's value of pi_o than pi_o's own
+# did, with Welch's t at least HELPFUL_LEAD_T, the one-sided 5% level of "earned more" (SegmentAdvantages): Random
+# Walk's approach, whose goal pi_o finds by itself within 300 steps, taught through that. Two clauses are gone: a
+# critic whose action gradient agreed with Q_o's (cosine >= 0.2), and Q_o preferring its actions or the guide
+# pulling towards it on 5% of states. Once pi_o solves a task nearly every term's critic agrees with Q_o near the
+# goal, and the guide pulls towards adverse terms too: on the generated tasks the first called 14 of the 26 adverse
+# and decoy terms helpful, the second 3 (docs/results.md).
 # Anything else is "unused": it neither pulls against r_o nor adds anything pi_o uses.
-HELPFUL_SHARE = 0.05
-HELPFUL_SIMILARITY = 0.2
 HELPFUL_LEAD_T = 1.645
-# A term "taught" when its policy reached the goal (an episode ending at a terminal step with r_o > 0) at least this
-# many times before pi_o first did: those transitions are in the replay that pi_o learns from. It is "absorbed" once
-# pi_o reaches the goal too, and "helpful" while pi_o does not. A provisional count, not yet calibrated on tasks whose
-# terms' roles are known (sb3_mrf.envs.shaping_tasks): a noise term's policy can stumble onto a goal.
-TEACHING_GOALS = 3
 ABSORBED = "absorbed"
 # Where no column measured anything (before the first gradient step, or a model saved before the report's evidence
 # was), there is no verdict: no data is not evidence of no use.
@@ -124,38 +131,35 @@ class ShapingReport:
 
 
 def verdict(
-    preferred: float,
-    guide_share: float,
     similarity: float,
     return_on_r_o: float = math.nan,
     target_return: float = math.nan,
     acting_lead_t: float = math.nan,
     goals_before_target: float = math.nan,
+    goal_share: float = math.nan,
     target_reached_goal: bool = False,
 ) -> str:
     """
-    ``"adverse"``, ``"helpful"``, ``"absorbed"`` or ``"unused"``, by the thresholds above; ``"not measured"`` where
-    training measured nothing of the term: no preference, similarity or acting lead, and no guide share above 0 (with
-    no guided pull it is 0 by construction). The returns on ``r_o`` alone refine a verdict, they do not make one: an
-    untrained policy's return says nothing of what its term does.
+    ``"absorbed"``, ``"helpful"``, ``"adverse"`` or ``"unused"``, by the thresholds above, in their order;
+    ``"not measured"`` where training measured nothing of the term: no similarity and no acting lead (before the
+    first gradient step, or a model saved without its evidence). The returns on ``r_o`` alone refine a verdict, they
+    do not make one: an untrained policy's return says nothing of what its term does.
 
-    NaN similarity is not adverse; NaN returns (not evaluated) leave the similarity to decide; a NaN lead (not
-    scheduled) is no evidence either way.
+    NaN similarity is not adverse; NaN returns (not evaluated) make no return clause; a NaN lead (not scheduled) and
+    a NaN goal share (no goal reached yet, or not scheduled) are no evidence either way.
     """
-    measured = [value for value in (preferred, similarity, acting_lead_t) if not math.isnan(value)]
-    if not measured and not guide_share > 0:  # False on NaN
+    if math.isnan(similarity) and math.isnan(acting_lead_t):
         return NOT_MEASURED
-    if goals_before_target >= TEACHING_GOALS:  # False on NaN: its policy reached the goal first, repeatedly
+    if goals_before_target >= TEACHING_GOALS:  # False on NaN: its policy reached the goal before pi_o did
         return ABSORBED if target_reached_goal else "helpful"
-    scores_as_pi_o = return_on_r_o >= target_return - RETURN_TOLERANCE * abs(target_return)  # False on NaN
-    if similarity <= ADVERSE_SIMILARITY and not scores_as_pi_o:
+    solves_as_pi_o = target_reached_goal and return_on_r_o >= target_return - RETURN_TOLERANCE * abs(target_return)
+    if similarity <= ADVERSE_SIMILARITY and not solves_as_pi_o:
         return "adverse"
-    guided = preferred >= HELPFUL_SHARE or guide_share >= HELPFUL_SHARE  # False on NaN
-    taught = guided or acting_lead_t >= HELPFUL_LEAD_T  # False on a NaN lead
-    if taught or similarity >= HELPFUL_SIMILARITY:
+    far_below = return_on_r_o < target_return - ADVERSE_RETURN_GAP * abs(target_return)  # False on NaN
+    if far_below and goal_share == 0:  # 0, not NaN: some policy reached the goal, never this one
+        return "adverse"
+    if acting_lead_t >= HELPFUL_LEAD_T:  # False on a NaN lead
         return "helpful"
-    if return_on_r_o < target_return - ADVERSE_RETURN_GAP * abs(target_return):  # False on NaN
-        return "adverse"
     return "unused"
 
 
@@ -165,13 +169,12 @@ def verdict_of_evidence(evidence: Mapping[str, float], target_return: float, tar
     that the verdicts of a stored row (``benchmarks/shaping_tasks.py``'s runs) can be recomputed under new thresholds.
     """
     return verdict(
-        evidence["preferred"],
-        evidence["guide_share"],
         evidence["similarity"],
         evidence["return_on_r_o"],
         target_return,
         evidence["acting_lead_t"],
         evidence["goals_before_target"],
+        evidence["goal_share"],
         target_reached_goal,
     )
 
