@@ -556,9 +556,10 @@ def test_the_report_credits_the_term_that_taught_and_calls_the_adverse_one_adver
 
 def test_verdict_thresholds_in_their_order():
     # verdict(similarity, return_on_r_o, target_return, acting_lead_t, goals_before_target, goal_share, reached)
-    assert verdict(0.9, 99.0, 99.0, 0.0, 1, 0.1, True) == "absorbed"  # taught: its policy reached the goal first
-    assert verdict(-0.9, -10.0, 99.0, -5.0, 1, 0.1, True) == "absorbed"  # which outranks everything below
     assert verdict(-0.5, -10.0, -10.0, 0.0, 0, math.nan, False) == "adverse"  # against Q_o, where nothing solved
+    assert verdict(-0.9, -1.0, 99.8, -0.1, 1, 0.03, True) == "adverse"  # Random Walk's away: a goal is no defence
+    assert verdict(0.9, 99.0, 99.0, 0.0, 1, 0.1, True) == "absorbed"  # taught: its policy reached the goal first
+    assert verdict(0.0, -10.0, 99.0, -5.0, 1, 0.1, True) == "absorbed"  # which outranks a low final return
     assert verdict(0.0, -10.0, 99.0, 0.0, 0, 0.0, True) == "adverse"  # far below pi_o, never at the goal
     assert verdict(0.0, 0.0, 0.0, 2.5, 0, 0.1, True) == "helpful"  # its segments earned more than pi_o's
     assert verdict(0.0, 0.0, 0.0, 1.5, 0, 0.1, True) == "unused"  # not at the 5% level

@@ -12,23 +12,26 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 # they are calibrated on the runs they were chosen on until the held-out task seeds (50-99) have run. In the order the
 # verdict applies them:
 #
-# A term "taught" when its policy reached the goal (an episode ending at a terminal step with r_o > 0) at least
-# TEACHING_GOALS times before pi_o first did: those transitions were in the replay that pi_o learned from. It is
-# "absorbed" once pi_o reaches the goal too, and "helpful" while pi_o does not. On those tasks a helpful term's policy
-# was first on 11 of the 12 tasks with one, and one noise term's on one task (3 asked for more and missed 9 of 12).
-TEACHING_GOALS = 1
 # A term is "adverse" when its critic's action gradient points against Q_o's: mean cosine at most
 # ADVERSE_SIMILARITY, unless pi_o reached the goal and its own policy scores on r_o within RETURN_TOLERANCE
 # (relative) of pi_o's: once pi_o solves a task, a local disagreement of critics does not make a term whose policy
-# solves it too adverse (Mountain Car's approach: 93.3 beside pi_o's 96.1, at similarity -0.31).
+# solves it too adverse (Mountain Car's approach: 93.3 beside pi_o's 96.1, at similarity -0.31). It comes first:
+# a policy whose critic points away from Q_o's can still stumble onto a goal once (Random Walk's away, at seed 0 of
+# the README's run).
 ADVERSE_SIMILARITY = -0.2
 RETURN_TOLERANCE = 0.1
+# A term "taught" when its policy reached the goal (an episode ending at a terminal step with r_o > 0) at least
+# TEACHING_GOALS times before pi_o first did: those transitions were in the replay that pi_o learned from. It is
+# "absorbed" once pi_o reaches the goal too, and "helpful" while pi_o does not. On those tasks a helpful term's policy
+# was first on 13 of the 14 tasks with one, each time with one goal before pi_o followed (2 would miss all 13), and a
+# noise term's on one task.
+TEACHING_GOALS = 1
 # A term is also "adverse" when its own policy scores on r_o less than pi_o's by more than ADVERSE_RETURN_GAP of
 # |pi_o's return| and its acting never ended an episode at the goal, while some policy's did. Eq. 6 trains that
 # policy on r_o + f_i from the buffer pi_o learns from: far below pi_o on r_o and never at the goal, f_i moved its
 # optimum off the task's (Mountain Car's away, |x_goal - x'|: -6 beside pi_o's 97, at similarity -0.12). A policy
 # that did reach the goal in training and fails at the end has not learnt the task yet: a noise term's, whose
-# optimum is the task's, did on 2 of the 3 generated tasks where its final return was that low.
+# optimum is the task's, did on 2 of the 4 generated tasks where its final return was that low.
 ADVERSE_RETURN_GAP = 0.5
 # A term is "helpful" when its policy's acting segments earned more r_o beyond Q_o's value of pi_o than pi_o's own
 # did, with Welch's t at least HELPFUL_LEAD_T, the one-sided 5% level of "earned more" (SegmentAdvantages): Random
@@ -140,7 +143,7 @@ def verdict(
     target_reached_goal: bool = False,
 ) -> str:
     """
-    ``"absorbed"``, ``"helpful"``, ``"adverse"`` or ``"unused"``, by the thresholds above, in their order;
+    ``"adverse"``, ``"absorbed"``, ``"helpful"`` or ``"unused"``, by the thresholds above, in their order;
     ``"not measured"`` where training measured nothing of the term: no similarity and no acting lead (before the
     first gradient step, or a model saved without its evidence). The returns on ``r_o`` alone refine a verdict, they
     do not make one: an untrained policy's return says nothing of what its term does.
@@ -150,11 +153,11 @@ def verdict(
     """
     if math.isnan(similarity) and math.isnan(acting_lead_t):
         return NOT_MEASURED
-    if goals_before_target >= TEACHING_GOALS:  # False on NaN: its policy reached the goal before pi_o did
-        return ABSORBED if target_reached_goal else "helpful"
     solves_as_pi_o = target_reached_goal and return_on_r_o >= target_return - RETURN_TOLERANCE * abs(target_return)
     if similarity <= ADVERSE_SIMILARITY and not solves_as_pi_o:
         return "adverse"
+    if goals_before_target >= TEACHING_GOALS:  # False on NaN: its policy reached the goal before pi_o did
+        return ABSORBED if target_reached_goal else "helpful"
     far_below = return_on_r_o < target_return - ADVERSE_RETURN_GAP * abs(target_return)  # False on NaN
     if far_below and goal_share == 0:  # 0, not NaN: some policy reached the goal, never this one
         return "adverse"
