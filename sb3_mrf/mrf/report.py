@@ -38,7 +38,7 @@ ADVERSE_RETURN_GAP = 0.5
 # Walk's approach, whose goal pi_o finds by itself within 300 steps, taught through that. Two clauses are gone: a
 # critic whose action gradient agreed with Q_o's (cosine >= 0.2), and Q_o preferring its actions or the guide
 # pulling towards it on 5% of states. Once pi_o solves a task nearly every term's critic agrees with Q_o near the
-# goal, and the guide pulls towards adverse terms too: on the generated tasks the first called 14 of the 26 adverse
+# goal, and the guide pulls towards adverse terms too: on the generated tasks the first called 13 of the 26 adverse
 # and decoy terms helpful, the second 3 (docs/results.md).
 # Anything else is "unused": it neither pulls against r_o nor adds anything pi_o uses.
 HELPFUL_LEAD_T = 1.645
