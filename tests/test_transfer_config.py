@@ -1,6 +1,7 @@
 """``TransferConfig``: MRF's ``transfer`` argument, its presets, its validation, and models saved before it."""
 
 import dataclasses
+import pickle
 import re
 import warnings
 from pathlib import Path
@@ -167,3 +168,16 @@ def test_a_retired_option_of_an_old_model_is_named_in_a_warning():
 def test_an_old_paper_form_was_never_guided_whatever_its_guide_coef():
     saved = {"transfer": "paper", "target_objective": "bound", "behaviour": "target", "guide_coef": 10.0}
     assert transfer_from_saved_options(saved) == TransferConfig.paper()
+
+
+def test_a_config_saved_before_a_field_existed_reads_its_default():
+    # A TransferConfig pickled at c0edf50 had neither self_imitation_coef nor auxiliary_at_mode.
+    saved = TransferConfig(segment_length=20)
+    state = {
+        name: value for name, value in vars(saved).items() if name not in ("self_imitation_coef", "auxiliary_at_mode")
+    }
+    old = pickle.loads(pickle.dumps(saved))
+    old.__dict__.clear()
+    old.__dict__.update(state)
+    assert old == TransferConfig(segment_length=20)  # today's defaults, as SB3 gives a parameter newer than the save
+    assert old.self_imitates and old.auxiliary_at_mode
