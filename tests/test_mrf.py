@@ -147,10 +147,10 @@ def test_learn_logs_the_losses_that_apply(n_shaping: int, fusion: str, original_
 
     has_auxiliary = n_shaping + original_reward_auxiliary > 0
     expected = {"train/critic_loss", "train/actor_loss", "train/ent_coef_loss"}
-    # The default trains pi_o with SAC's loss and the guide's pull; Eq. 8 and Eq. 5 are diagnostics, computed every
-    # diagnostic_interval gradient steps, and not logged as losses in between
+    # The default trains pi_o with SAC's loss, the guide's pull and self-imitation; Eq. 8 and Eq. 5 are diagnostics,
+    # computed every diagnostic_interval gradient steps, and not logged as losses in between
     if has_auxiliary and transfer == "guided":
-        expected |= {"train/guidance_loss"}
+        expected |= {"train/guidance_loss", "train/self_imitation_loss"}
     elif has_auxiliary:
         expected |= {"train/distillation_loss", "train/similarity_loss"}
     assert train_keys(model) == expected
