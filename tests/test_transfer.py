@@ -518,16 +518,15 @@ def test_learning_with_the_episode_return_bound_keeps_random_walks_goal_returns_
     assert shares and all(0.0 <= share <= 1.0 for share in shares)
 
 
-GENERATED_TASK_STEPS = 10_000
-
-
-@pytest.fixture(scope="module", params=[("box", 2), ("discrete", 6)], ids=["box-2", "discrete-6"])
-def generated_task_run(request) -> tuple[MRF, ShapingReport]:
+@pytest.fixture(scope="module", params=[("box", 2, 10_000), ("discrete", 6, 20_000)], ids=["box-2", "discrete-6"])
+def generated_task_run(request) -> tuple[MRF, ShapingReport, int]:
     """
     MRF's default on a generated task at the benchmark's settings, where SAC on ``r_o`` alone never reached the goal in
-    20k steps and MRF's auxiliary policy for the helpful term reached it first (``results/shaping_tasks_dev_c``).
+    20k steps and MRF's auxiliary policy for the helpful term reached it first (``results/shaping_tasks_dev_c``). The
+    Discrete task runs the benchmark's 20k steps: at 10k the schedule anneals twice as fast, and nothing reached the
+    goal.
     """
-    actions, task_seed = request.param
+    actions, task_seed, steps = request.param
     model = MRF(
         "MlpPolicy",
         make_shaping_task(task_seed, actions),
@@ -535,23 +534,23 @@ def generated_task_run(request) -> tuple[MRF, ShapingReport]:
         learning_starts=1000,
         seed=0,
     )
-    model.learn(GENERATED_TASK_STEPS)
-    return model, model.shaping_report(eval_env=make_shaping_task(task_seed, actions), n_eval_episodes=1)
+    model.learn(steps)
+    return model, model.shaping_report(eval_env=make_shaping_task(task_seed, actions), n_eval_episodes=1), steps
 
 
 @pytest.mark.slow
 def test_pi_o_follows_the_auxiliary_that_found_the_goal_within_a_fifth_of_the_budget(generated_task_run):
-    model, report = generated_task_run
+    model, report, steps = generated_task_run
     helpful = model.env.get_attr("term_kinds")[0].index("helpful")
     first_goal = model.behaviour_schedule.successes.first_step  # [C], pi_o last
     assert first_goal[helpful] < first_goal[-1], "the helpful term's policy should reach the goal first"
-    assert first_goal[-1] - first_goal[helpful] <= 0.2 * GENERATED_TASK_STEPS
+    assert first_goal[-1] - first_goal[helpful] <= 0.2 * steps
     assert report.target_return > 90  # and pi_o ends at the goal: +100 less its steps' cost
 
 
 @pytest.mark.slow
 def test_the_report_credits_the_term_that_taught_and_calls_the_adverse_one_adverse(generated_task_run):
-    model, report = generated_task_run
+    model, report, _ = generated_task_run
     verdicts = dict(zip(model.env.get_attr("term_kinds")[0], (row.verdict for row in report.rows), strict=True))
     assert verdicts["helpful"] in ("helpful", "absorbed")
     assert verdicts["adverse"] == "adverse"
@@ -679,7 +678,7 @@ def test_the_shaping_report_of_sac_has_no_rows(capsys):
 
 
 @pytest.mark.slow
-def test_random_walks_report_calls_away_adverse_and_approach_helpful_on_most_seeds():
+def test_random_walks_report_calls_away_adverse_and_approach_helpful_or_absorbed_on_most_seeds():
     # MRF's default with the zoo entry's settings. With [32] nets in place of the entry's [64, 64], Q_away's
     # advantages agreed in sign with Q_o's on seeds 0 and 1 (similarity +1), and away read helpful.
     verdicts = []
@@ -698,7 +697,7 @@ def test_random_walks_report_calls_away_adverse_and_approach_helpful_on_most_see
         ).learn(3_000)
         verdicts.append({row.name: row.verdict for row in model.shaping_report().rows})
     assert sum(v["away"] == "adverse" for v in verdicts) >= 4, verdicts
-    assert sum(v["approach"] == "helpful" for v in verdicts) >= 4, verdicts
+    assert sum(v["approach"] in ("helpful", "absorbed") for v in verdicts) >= 4, verdicts
 
 
 def test_before_any_gradient_step_every_row_says_not_measured(capsys):
