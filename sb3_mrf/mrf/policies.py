@@ -580,7 +580,7 @@ class MRFPolicy(BasePolicy):
         if at_mode.all():
             return th.tanh(mean)
         noise = th.exp(log_std) * th.randn_like(mean)
-        return th.tanh(mean + th.where(at_mode.reshape(-1, *[1] * (mean.dim() - 1)), 0.0, noise))
+        return th.tanh(mean + th.where(at_mode.unsqueeze(-1), 0.0, noise))  # mean: [B, A]
 
     @contextmanager
     def acting_as(self, component: int | th.Tensor, at_mode: th.Tensor | None = None) -> Iterator[None]:
