@@ -483,6 +483,7 @@ def test_the_report_table_judges_recorded_columns_by_the_current_rule():
     record.diagnostics |= {f"report_{name}": np.array([value, value]) for name, value in columns.items()}
     record.diagnostics["report_return_on_r_o"] = np.array([93.3, -6.0])  # approach and away on Mountain Car
     record.diagnostics["report_goal_share"] = np.array([0.6, 0.0])  # away's policy never reached the goal
+    record.diagnostics["report_own_term_lead_t"] = np.array([-1.0, 5.0])  # and earned more of its term than pi_o
     record.diagnostics["report_verdict"] = np.array(["unused", "unused"])  # the rule before the return clause
     record.diagnostics["report_target_return"] = np.float64(97.0)
     report = report_rows({("MountainCarContinuousShaped-v1", "mrf_default", 0): record})

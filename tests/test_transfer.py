@@ -22,6 +22,7 @@ from sb3_mrf.mrf.report import ShapingReport, ShapingTermReport, verdict
 from sb3_mrf.mrf.transfer import (
     BehaviourSchedule,
     SegmentAdvantages,
+    SegmentTermRates,
     Successes,
     TransferConfig,
     critic_guidance,
@@ -399,6 +400,61 @@ def test_the_lead_is_the_difference_of_mean_advantages_with_welchs_t():
     assert np.isnan(SegmentAdvantages(2, 0.9).lead_over_target()[0]).all()
 
 
+def test_the_own_term_lead_compares_each_auxiliarys_rate_of_its_own_term_with_pi_os():
+    rates = SegmentTermRates(n_components=4)  # auxiliaries 0 and 1 learn f_0 and f_1; 2 is the extra f = 0 learner
+    assert all(np.isnan(values).all() for values in rates.own_term_lead())  # before any step
+    # One segment per row: the component that acted it and its per-step rewards (f_0, f_1) over its steps
+    segments = [
+        (0, [[2.0, 9.0], [4.0, 9.0]]),  # rate (3, 9)
+        (0, [[5.0, 0.0]]),  # (5, 0)
+        (1, [[0.0, 1.0], [0.0, 3.0], [0.0, 2.0]]),  # (0, 2)
+        (1, [[9.0, 4.0]]),  # (9, 4)
+        (3, [[1.0, 1.0]]),  # pi_o: (1, 1)
+        (3, [[2.0, 2.0], [0.0, 2.0]]),  # (1, 2)
+        (3, [[1.0, 3.0]]),  # (1, 3)
+    ]
+    for component, steps in segments:
+        rates.start_envs(1)
+        rates.open(np.array([0]))
+        for step in steps:
+            rates.add(np.array([step]))
+        rates.close(np.array([0]), np.array([component]))
+    lead, t_statistic = rates.own_term_lead()
+    own = {0: np.array([3.0, 5.0]), 1: np.array([2.0, 4.0])}  # each auxiliary's segments' rates of its own term
+    target = {0: np.array([1.0, 1.0, 1.0]), 1: np.array([1.0, 2.0, 3.0])}  # pi_o's segments' rates of that term
+    for i in (0, 1):
+        expected = own[i].mean() - target[i].mean()
+        standard_error = np.sqrt(own[i].var(ddof=1) / 2 + target[i].var(ddof=1) / 3)
+        np.testing.assert_allclose([lead[i], t_statistic[i]], [expected, expected / standard_error])
+    assert np.isnan(lead[2]) and np.isnan(t_statistic[2])  # no term of its own
+    # A segment with no recorded step counts not, and a closed one is not closed again
+    rates.start_envs(2)
+    rates.open(np.array([0, 1]))
+    rates.close(np.array([0, 1]), np.array([0, 0]))
+    rates.close(np.array([0, 1]), np.array([0, 0]))
+    assert rates.count.tolist() == [2, 2, 0, 3]
+
+
+def test_the_schedule_records_the_terms_rates_in_its_segments_and_loads_without_them():
+    schedule = schedule_of(1, 2, segment_length=2, auxiliary_segment_length=2, seed=0)
+    for _ in range(400):
+        starting = schedule.segment_starts()
+        if len(starting):
+            schedule.choose(starting, np.zeros((3, len(starting))), 1.0)
+        shaping_rewards = np.zeros((1, 2))
+        if schedule.acting[0] < 2:  # each term pays its own policy, and nothing to pi_o
+            shaping_rewards[0, schedule.acting[0]] = 1.0
+        schedule.record_step(np.zeros(1), np.zeros(1, dtype=bool), shaping_rewards=shaping_rewards)
+    assert (schedule.term_rates.count >= 2).all()
+    np.testing.assert_allclose(schedule.term_rates.own_term_lead()[0], 1.0)  # a rate of 1 against pi_o's 0
+    # A schedule pickled before it measured the rates (410560e and earlier) starts measuring them on load
+    state = schedule.__dict__.copy()
+    del state["term_rates"]
+    loaded = BehaviourSchedule.__new__(BehaviourSchedule)
+    loaded.__setstate__(state)
+    assert np.isnan(loaded.term_rates.own_term_lead()[0]).all()
+
+
 def test_the_schedule_closes_a_segment_with_q_o_at_the_next_start_or_at_the_episodes_end():
     schedule = schedule_of(2, 1, segment_length=1, auxiliary_segment_length=1, discount=1.0, seed=0)
     schedule.choose(np.array([0, 1]), np.array([[0.0, 0.0], [2.0, 3.0]]), 1.0)  # Q_o(s_0, a_o): 2 and 3
@@ -565,7 +621,9 @@ def test_verdict_thresholds_in_their_order():
     assert verdict(-0.9, -1.0, 99.8, -0.1, 1, 0.03, True) == "adverse"  # Random Walk's away: a goal is no defence
     assert verdict(0.9, 99.0, 99.0, 0.0, 1, 0.1, True) == "absorbed"  # taught: its policy reached the goal first
     assert verdict(0.0, -10.0, 99.0, -5.0, 1, 0.1, True) == "absorbed"  # which outranks a low final return
-    assert verdict(0.0, -10.0, 99.0, 0.0, 0, 0.0, True) == "adverse"  # far below pi_o, never at the goal
+    # Far below pi_o, never at the goal, and its acting earned more of its own term than pi_o's did
+    assert verdict(0.0, -10.0, 99.0, 0.0, 0, 0.0, True, own_term_lead_t=3.0) == "adverse"
+    assert verdict(0.0, -10.0, 99.0, 0.0, 0, 0.0, True) == "unused"  # not led elsewhere: it has not learnt the task
     assert verdict(0.0, 0.0, 0.0, 2.5, 0, 0.1, True) == "helpful"  # its segments earned more than pi_o's
     assert verdict(0.0, 0.0, 0.0, 1.5, 0, 0.1, True) == "unused"  # not at the 5% level
     assert verdict(0.9, 99.0, 99.0, 0.0, 0, 0.1, True) == "unused"  # agreeing with Q_o is no longer helpful
@@ -575,16 +633,19 @@ def test_verdict_thresholds_in_their_order():
 def test_the_printed_report_shows_the_lead_with_its_t_and_nan_where_nothing_was_scheduled():
     common = dict(return_on_r_o=99.8, preferred=0.0, guide_share=0.0, mean_lambda=0.5, similarity=0.1)
     scheduled = dict(acting_share=0.1, acting_lead=21.08, acting_lead_t=1.89, goal_share=0.75, goals_before_target=12)
+    scheduled |= dict(own_term_lead=0.012, own_term_lead_t=-0.43)
     unscheduled = dict(acting_share=0.0, acting_lead=math.nan, acting_lead_t=math.nan, goal_share=math.nan)
+    unscheduled |= dict(own_term_lead=math.nan, own_term_lead_t=math.nan)
     rows = (
         ShapingTermReport("scheduled", **scheduled, verdict="absorbed", **common),
         ShapingTermReport("unscheduled", **unscheduled, goals_before_target=math.nan, verdict="unused", **common),
     )
     lines = str(ShapingReport(99.8, rows, target_first_goal=5120.0)).splitlines()
     assert lines[0] == "Shaping report (pi_o's return on r_o: 99.8; its first goal at step 5120)"
-    assert lines[1].split(" | ")[4] == "acting lead (t)" and lines[1].split(" | ")[6] == "goals (before pi_o)"
-    assert [lines[2].split(" | ")[k] for k in (4, 6)] == ["+21.08 (+1.9)", "0.75 (12)"]
-    assert [lines[3].split(" | ")[k] for k in (4, 6)] == ["nan", "nan"]
+    header, scheduled_row, unscheduled_row = ([line.split(" | ")[k] for k in (4, 5, 7)] for line in lines[1:4])
+    assert header == ["acting lead (t)", "own term lead (t)", "goals (before pi_o)"]
+    assert scheduled_row == ["+21.08 (+1.9)", "+0.01 (-0.4)", "0.75 (12)"]
+    assert unscheduled_row == ["nan", "nan", "nan"]
     assert str(ShapingReport(99.8, rows)).splitlines()[0] == "Shaping report (pi_o's return on r_o: 99.8)"
 
 
@@ -629,18 +690,29 @@ def test_a_term_whose_policy_solves_as_pi_o_does_is_not_called_adverse_for_its_s
 
 
 def test_a_term_whose_policy_scores_far_below_pi_o_and_never_reached_the_goal_is_adverse():
-    # Mountain Car's away, |x_goal - x'|, on seed 0 of the benchmark: its policy stays far from the goal
-    solved = dict(target_return=97.0, target_reached_goal=True)
+    # Mountain Car's away, |x_goal - x'|, on seed 0 of the benchmark: its policy stays far from the goal, where its
+    # term pays it more than pi_o's path does
+    solved = dict(target_return=97.0, target_reached_goal=True, own_term_lead_t=3.0)
     assert verdict(-0.12, return_on_r_o=-5.97, goal_share=0.0, **solved) == "adverse"
     assert verdict(-0.12, return_on_r_o=93.31, goal_share=0.0, **solved) == "unused"  # approach there
     assert verdict(-0.12, return_on_r_o=50.0, goal_share=0.0, **solved) == "unused"  # half of pi_o's: not far
-    assert verdict(-0.12, return_on_r_o=-160.0, target_return=-100.0, goal_share=0.0) == "adverse"  # 60% worse
+    assert verdict(-0.12, return_on_r_o=-160.0, target_return=-100.0, goal_share=0.0, own_term_lead_t=3.0) == (
+        "adverse"  # 60% worse
+    )
     assert verdict(-0.12, return_on_r_o=float("nan"), goal_share=0.0, **solved) == "unused"  # not evaluated
     # A policy whose acting did reach the goal in training has not learnt it yet; it did not move its optimum away
     assert verdict(-0.12, return_on_r_o=-10.0, goal_share=0.03, **solved) == "unused"
     # No goal reached at all (NaN share): its return says nothing of where its optimum lies
-    assert verdict(-0.12, return_on_r_o=-10.0, target_return=-10.0, goal_share=math.nan) == "unused"
+    assert verdict(-0.12, return_on_r_o=-10.0, target_return=-10.0, goal_share=math.nan, own_term_lead_t=3.0) == (
+        "unused"
+    )
     assert verdict(-0.12, return_on_r_o=-5.97, goal_share=0.0, acting_lead_t=2.0, **solved) == "adverse"
+    # A policy that earns no more of its own term than pi_o's acting does was not led elsewhere by it: a noise
+    # term's, whose optimum is the task's, that has not learnt the task. No lead measured is no evidence.
+    for not_led in (1.0, -4.0, math.nan):
+        assert verdict(-0.12, return_on_r_o=-5.97, goal_share=0.0, **{**solved, "own_term_lead_t": not_led}) == (
+            "unused"
+        )
 
 
 def test_random_walks_shaping_report_calls_approach_helpful_and_away_not(capsys):

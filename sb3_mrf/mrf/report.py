@@ -27,12 +27,18 @@ RETURN_TOLERANCE = 0.1
 # noise term's on one task.
 TEACHING_GOALS = 1
 # A term is also "adverse" when its own policy scores on r_o less than pi_o's by more than ADVERSE_RETURN_GAP of
-# |pi_o's return| and its acting never ended an episode at the goal, while some policy's did. Eq. 6 trains that
-# policy on r_o + f_i from the buffer pi_o learns from: far below pi_o on r_o and never at the goal, f_i moved its
-# optimum off the task's (Mountain Car's away, |x_goal - x'|: -6 beside pi_o's 97, at similarity -0.12). A policy
-# that did reach the goal in training and fails at the end has not learnt the task yet: a noise term's, whose
-# optimum is the task's, did on 2 of the 4 generated tasks where its final return was that low.
+# |pi_o's return|, its acting never ended an episode at the goal while some policy's did, and its acting earned more
+# of its own term per step than pi_o's did, with Welch's t at least OWN_TERM_LEAD_T (SegmentTermRates). Eq. 6 trains
+# that policy on r_o + f_i from the buffer pi_o learns from: far below pi_o on r_o, never at the goal, and paid by
+# f_i for where it goes instead, f_i moved its optimum off the task's (Mountain Car's away, |x_goal - x'|: -6 beside
+# pi_o's 97, at similarity -0.12). A policy that did reach the goal in training and fails at the end has not learnt
+# the task yet: a noise term's, whose optimum is the task's, did on 2 of the 4 generated tasks where its final return
+# was that low. And one that earns no more of its term than pi_o does has not been led elsewhere: without the third
+# condition, 3 of the 9 terms the clause called adverse on task seeds 0-12 were noise terms whose policies had not
+# learnt the task. That condition was written after seeing those runs (docs/results.md): it is calibrated on them
+# until runs that measure it confirm it.
 ADVERSE_RETURN_GAP = 0.5
+OWN_TERM_LEAD_T = 1.645
 # A term is "helpful" when its policy's acting segments earned more r_o beyond Q_o's value of pi_o than pi_o's own
 # did, with Welch's t at least HELPFUL_LEAD_T, the one-sided 5% level of "earned more" (SegmentAdvantages): Random
 # Walk's approach, whose goal pi_o finds by itself within 300 steps, taught through that. Two clauses are gone: a
@@ -60,6 +66,9 @@ class ShapingTermReport:
     :param acting_lead: the mean advantage on ``r_o`` of its acting segments minus that of ``pi_o``'s, in ``r_o``'s
         units (as ``Q_o`` learns it: normalised under ``VecNormalize``; NaN unless scheduled, or under 2 segments)
     :param acting_lead_t: Welch's t statistic of ``acting_lead``
+    :param own_term_lead: how much more of its own term ``f_i`` per step its acting segments earned than ``pi_o``'s
+        did, in ``f_i``'s units, raw (NaN unless scheduled, or under 2 segments; ``SegmentTermRates``)
+    :param own_term_lead_t: Welch's t statistic of ``own_term_lead``
     :param guide_share: its share of the guided states in the last ``train`` call (0 where
         ``TransferConfig.guide_coef`` is 0)
     :param goal_share: its share of all the goals reached in training, by whichever policy was acting (episodes that
@@ -77,6 +86,8 @@ class ShapingTermReport:
     acting_share: float
     acting_lead: float
     acting_lead_t: float
+    own_term_lead: float
+    own_term_lead_t: float
     guide_share: float
     goal_share: float
     goals_before_target: float
@@ -108,6 +119,7 @@ class ShapingReport:
             "Q_o prefers",
             "acting",
             "acting lead (t)",
+            "own term lead (t)",
             "guidance",
             "goals (before pi_o)",
             "lambda",
@@ -122,7 +134,8 @@ class ShapingReport:
             cells = [
                 row.name,
                 *(f"{value:.2f}" for value in (row.return_on_r_o, row.preferred, row.acting_share)),
-                "nan" if math.isnan(row.acting_lead) else f"{row.acting_lead:+.2f} ({row.acting_lead_t:+.1f})",
+                lead_cell(row.acting_lead, row.acting_lead_t),
+                lead_cell(row.own_term_lead, row.own_term_lead_t),
                 f"{row.guide_share:.2f}",
                 "nan" if math.isnan(row.goal_share) else f"{row.goal_share:.2f} ({row.goals_before_target:.0f})",
                 f"{row.mean_lambda:.2f}",
@@ -133,6 +146,11 @@ class ShapingReport:
         return "\n".join(lines)
 
 
+def lead_cell(lead: float, t_statistic: float) -> str:
+    """A lead and its t statistic, as the report prints them."""
+    return "nan" if math.isnan(lead) else f"{lead:+.2f} ({t_statistic:+.1f})"
+
+
 def verdict(
     similarity: float,
     return_on_r_o: float = math.nan,
@@ -141,6 +159,7 @@ def verdict(
     goals_before_target: float = math.nan,
     goal_share: float = math.nan,
     target_reached_goal: bool = False,
+    own_term_lead_t: float = math.nan,
 ) -> str:
     """
     ``"adverse"``, ``"absorbed"``, ``"helpful"`` or ``"unused"``, by the thresholds above, in their order;
@@ -149,7 +168,8 @@ def verdict(
     do not make one: an untrained policy's return says nothing of what its term does.
 
     NaN similarity is not adverse; NaN returns (not evaluated) make no return clause; a NaN lead (not scheduled) and
-    a NaN goal share (no goal reached yet, or not scheduled) are no evidence either way.
+    a NaN goal share (no goal reached yet, or not scheduled) and a NaN own-term lead (not scheduled, or a run stored
+    before it was measured) are no evidence either way.
     """
     if math.isnan(similarity) and math.isnan(acting_lead_t):
         return NOT_MEASURED
@@ -159,7 +179,8 @@ def verdict(
     if goals_before_target >= TEACHING_GOALS:  # False on NaN: its policy reached the goal before pi_o did
         return ABSORBED if target_reached_goal else "helpful"
     far_below = return_on_r_o < target_return - ADVERSE_RETURN_GAP * abs(target_return)  # False on NaN
-    if far_below and goal_share == 0:  # 0, not NaN: some policy reached the goal, never this one
+    # goal share 0, not NaN: some policy reached the goal, never this one; a NaN own-term lead is no evidence
+    if far_below and goal_share == 0 and own_term_lead_t >= OWN_TERM_LEAD_T:
         return "adverse"
     if acting_lead_t >= HELPFUL_LEAD_T:  # False on a NaN lead
         return "helpful"
@@ -179,6 +200,7 @@ def verdict_of_evidence(evidence: Mapping[str, float], target_return: float, tar
         evidence["goals_before_target"],
         evidence["goal_share"],
         target_reached_goal,
+        evidence.get("own_term_lead_t", math.nan),  # not in runs stored at 410560e or earlier
     )
 
 
@@ -199,6 +221,7 @@ def shaping_report(model: OffPolicyAlgorithm, component_returns: dict[str, float
     schedule = model.behaviour_schedule
     acting = schedule.acting_shares()[:-1] if schedule is not None else np.zeros(n_aux)
     lead, lead_t = schedule.advantages.lead_over_target() if schedule is not None else (nan, nan)
+    own_lead, own_lead_t = schedule.term_rates.own_term_lead() if schedule is not None else (nan, nan)
     goals = schedule.successes if schedule is not None else None
     goal_shares = goals.shares()[:-1] if goals is not None else nan
     goals_before = goals.before_target[:-1].astype(float) if goals is not None else nan
@@ -215,6 +238,8 @@ def shaping_report(model: OffPolicyAlgorithm, component_returns: dict[str, float
             "acting_share": float(acting[i]),
             "acting_lead": float(lead[i]),
             "acting_lead_t": float(lead_t[i]),
+            "own_term_lead": float(own_lead[i]),
+            "own_term_lead_t": float(own_lead_t[i]),
             "guide_share": float(guidance[i]),
             "goal_share": float(goal_shares[i]),
             "goals_before_target": float(goals_before[i]),

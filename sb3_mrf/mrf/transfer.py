@@ -382,6 +382,7 @@ class BehaviourSchedule:
         self.anneal_fraction, self.greedy_fraction = config.anneal_fraction, config.greedy_fraction
         self.rng = np.random.default_rng(seed)
         self.advantages = SegmentAdvantages(n_auxiliary + 1, discount)
+        self.term_rates = SegmentTermRates(n_auxiliary + 1)
         self.successes = Successes(n_auxiliary + 1)
         self.start_segments(n_envs)
         self.acting_steps = np.zeros(n_auxiliary + 1, dtype=np.int64)  # per component, since training started
@@ -396,6 +397,7 @@ class BehaviourSchedule:
         self.acting = np.full(n_envs, self.n_auxiliary)  # the component acting in each sub-env; pi_o is index m
         self.steps_left = np.zeros(n_envs, dtype=np.int64)  # 0: a new segment starts at the next step
         self.advantages.start_envs(n_envs)
+        self.term_rates.start_envs(n_envs)
 
     def auxiliary_share(self, progress_remaining: float) -> float:
         """The auxiliaries' share of the segments that start now (SB3's ``progress_remaining``: 1 to 0)."""
@@ -426,6 +428,8 @@ class BehaviourSchedule:
         """Draw the acting component of each sub-env in ``envs`` from ``choice_probabilities``."""
         self.advantages.close(envs, self.acting[envs], end_values=ratings[-1])
         self.advantages.open(envs, start_values=ratings[-1])
+        self.term_rates.close(envs, self.acting[envs])
+        self.term_rates.open(envs)
         probabilities = self.choice_probabilities(ratings, progress_remaining)  # [E, C]
         draws = self.rng.random((len(envs), 1))
         self.acting[envs] = (draws > probabilities.cumsum(axis=1)).sum(axis=1).clip(max=self.n_auxiliary)
@@ -435,25 +439,36 @@ class BehaviourSchedule:
         self.steps_left[envs] = np.where(chosen == self.n_auxiliary, self.segment_length, auxiliary_steps)
 
     def __setstate__(self, state: dict) -> None:
-        # A schedule pickled before it counted successes (e3d1702 and earlier) starts counting them on load.
+        # A schedule pickled before it counted successes (e3d1702 and earlier), or the terms' rates (410560e and
+        # earlier), starts counting them on load.
         state.setdefault("successes", Successes(len(state["acting_steps"])))
+        state.setdefault("term_rates", SegmentTermRates(len(state["acting_steps"])))
         self.__dict__.update(state)
 
     def record_step(
-        self, rewards: np.ndarray, dones: np.ndarray, succeeded: np.ndarray | None = None, num_timesteps: int = 0
+        self,
+        rewards: np.ndarray,
+        dones: np.ndarray,
+        succeeded: np.ndarray | None = None,
+        num_timesteps: int = 0,
+        shaping_rewards: np.ndarray | None = None,
     ) -> None:
         """
         Count one step of every sub-env, with its reward ``r_o``; an episode's end also ends its segment.
 
         :param succeeded: which sub-envs' episodes ended at a terminal state with ``r_o > 0`` at this step
         :param num_timesteps: the step count at this step, for each component's first success
+        :param shaping_rewards: the step's shaping rewards ``[n_envs, n]``, for ``term_rates`` (None: not recorded)
         """
         if succeeded is not None:
             self.successes.record(self.acting[succeeded], num_timesteps)
         np.add.at(self.acting_steps, self.acting, 1)
         self.advantages.add_rewards(rewards)
+        if shaping_rewards is not None:
+            self.term_rates.add(shaping_rewards)
         ended = np.flatnonzero(dones)
         self.advantages.close(ended, self.acting[ended], end_values=np.zeros(len(ended)))
+        self.term_rates.close(ended, self.acting[ended])
         self.steps_left = np.where(dones, 0, self.steps_left - 1)
 
     def acting_shares(self) -> np.ndarray:
@@ -522,15 +537,91 @@ class SegmentAdvantages:
         Each auxiliary's mean segment advantage minus ``pi_o``'s, and Welch's t statistic of that difference
         ``([m], [m])``: NaN where a component has fewer than 2 segments.
         """
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mean = self.total / self.count
-            # Clipped at 0: the sums' rounding can leave a constant component's variance a hair below it.
-            variance = np.maximum((self.total_squares - self.count * mean**2) / (self.count - 1), 0.0)
-            lead = mean[:-1] - mean[-1]
-            standard_error = np.sqrt(variance[:-1] / self.count[:-1] + variance[-1] / self.count[-1])
-            t_statistic = lead / standard_error
-        enough = (self.count[:-1] >= 2) & (self.count[-1] >= 2)
-        return np.where(enough, lead, np.nan), np.where(enough, t_statistic, np.nan)
+        return lead_over_last(self.count, self.total, self.total_squares)
+
+
+def lead_over_last(count: np.ndarray, total: np.ndarray, total_squares: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Each component's mean minus the last component's (``pi_o``'s), and Welch's t statistic of that difference, from
+    per-component sample counts ``[C]`` and sums and sums of squares ``[C, ...]``: ``([C - 1, ...], [C - 1, ...])``,
+    NaN where either side has fewer than 2 samples.
+    """
+    count = count.reshape(count.shape + (1,) * (total.ndim - 1))  # broadcast over the statistics' trailing axes
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = total / count
+        # Clipped at 0: the sums' rounding can leave a constant component's variance a hair below it.
+        variance = np.maximum((total_squares - count * mean**2) / (count - 1), 0.0)
+        lead = mean[:-1] - mean[-1]
+        standard_error = np.sqrt(variance[:-1] / count[:-1] + variance[-1] / count[-1])
+        t_statistic = lead / standard_error
+    enough = (count[:-1] >= 2) & (count[-1] >= 2)
+    return np.where(enough, lead, np.nan), np.where(enough, t_statistic, np.nan)
+
+
+class SegmentTermRates:
+    """
+    How much of each shaping term each component's acting earned per step, segment by segment: a segment's rate of
+    term ``j`` is the mean of ``f_j`` over its steps, and its segments are ``SegmentAdvantages``'s.
+
+    It tells an adverse term from noise where both policies fail on ``r_o``: an adverse or decoy term pays for a
+    state that is not the goal, so its policy earns far more of it per step than ``pi_o``'s acting does, while a
+    potential-based term pays along a path only what it takes back, and no policy can earn much more of it.
+
+    :param n_components: ``C``, ``pi_o`` last; the statistics are sized by the first ``add`` (``n`` terms)
+    """
+
+    def __init__(self, n_components: int):
+        self.count = np.zeros(n_components, dtype=np.int64)  # closed segments per component
+        self.total: np.ndarray | None = None  # [C, n] sums of the segments' rates, and of their squares
+        self.total_squares: np.ndarray | None = None
+        self.start_envs(0)
+
+    def start_envs(self, n_envs: int) -> None:
+        """No segment is open in any of ``n_envs`` sub-envs: the running ones are dropped, their ends unknown."""
+        self.is_open = np.zeros(n_envs, dtype=bool)
+        self.running_total: np.ndarray | None = None  # [n_envs, n] of each open segment, sized by `add`
+        self.running_steps = np.zeros(n_envs, dtype=np.int64)
+
+    def open(self, envs: np.ndarray) -> None:
+        """A segment starts in each sub-env of ``envs``."""
+        self.is_open[envs] = True
+        self.running_steps[envs] = 0
+        if self.running_total is not None:
+            self.running_total[envs] = 0.0
+
+    def add(self, shaping_rewards: np.ndarray) -> None:
+        """One step's shaping rewards ``f`` in every sub-env ``[n_envs, n]``."""
+        if self.total is None:
+            self.total = np.zeros((len(self.count), shaping_rewards.shape[1]))
+            self.total_squares = np.zeros_like(self.total)
+        if self.running_total is None:
+            self.running_total = np.zeros((len(self.is_open), shaping_rewards.shape[1]))
+        self.running_total += shaping_rewards
+        self.running_steps += 1
+
+    def close(self, envs: np.ndarray, components: np.ndarray) -> None:
+        """End the open segments in ``envs``, acted by ``components``; a segment with no recorded step counts not."""
+        counted = self.is_open[envs] & (self.running_steps[envs] > 0)
+        if counted.any():
+            rates = self.running_total[envs[counted]] / self.running_steps[envs[counted], None]  # [k, n]
+            np.add.at(self.count, components[counted], 1)
+            np.add.at(self.total, components[counted], rates)
+            np.add.at(self.total_squares, components[counted], rates**2)
+        self.is_open[envs] = False
+
+    def own_term_lead(self) -> tuple[np.ndarray, np.ndarray]:
+        """
+        How much more of its own term ``f_i`` each auxiliary ``i``'s segments earned per step than ``pi_o``'s did, and
+        Welch's t statistic of that difference ``([m], [m])``: NaN for an auxiliary without a term of its own (the
+        extra ``f = 0`` learner), before any step, or under 2 segments on either side.
+        """
+        n_auxiliary = len(self.count) - 1
+        lead, t_statistic = np.full(n_auxiliary, np.nan), np.full(n_auxiliary, np.nan)
+        if self.total is not None:
+            all_lead, all_t = lead_over_last(self.count, self.total, self.total_squares)  # [m, n]
+            own = np.arange(min(n_auxiliary, self.total.shape[1]))  # auxiliary i learns r_o + f_i
+            lead[own], t_statistic[own] = all_lead[own, own], all_t[own, own]
+        return lead, t_statistic
 
 
 class Successes:
