@@ -203,10 +203,12 @@ def summarise(runs: list[dict[str, Any]]) -> str:
     for kind in KINDS:
         lines.append(f"| {kind} | " + " | ".join(str(confusion[(kind, verdict)]) for verdict in VERDICTS) + " |")
     right = sum(count for (kind, found), count in confusion.items() if found in KIND_VERDICTS[kind])
-    false_helpful = sum(confusion[(kind, "helpful")] for kind in ("adverse", "decoy"))
+    # absorbed is helpful early: calling an adverse or decoy term either is the error a user pays for
+    false_helpful = sum(confusion[(kind, found)] for kind in ("adverse", "decoy") for found in ("helpful", "absorbed"))
     lines += [
         "",
-        f"Right: {right} of {sum(confusion.values())}; adverse or decoy terms called helpful: {false_helpful}.",
+        f"Right: {right} of {sum(confusion.values())}; adverse or decoy terms called helpful or absorbed: "
+        f"{false_helpful}.",
         "",
         "",
         "| task | kinds | verdicts | first auxiliary goal | MRF: first goal, final | SAC on r_o "
@@ -281,16 +283,20 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--out", required=True)
+    parser.add_argument(
+        "--summarise-only", action="store_true", help="train nothing: re-judge and summarise the runs in --out"
+    )
     args = parser.parse_args(argv)
     from sb3_mrf.envs.shaping_tasks import ShapingTask
 
     runs_dir = os.path.join(args.out, "runs")
     os.makedirs(runs_dir, exist_ok=True)
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
-    with open(os.path.join(args.out, "versions.txt"), "a") as f:  # one line per command that added runs
-        f.write(f"command: python benchmarks/shaping_tasks.py {' '.join(argv or sys.argv[1:])}\ncommit: {commit}\n")
+    if not args.summarise_only:
+        with open(os.path.join(args.out, "versions.txt"), "a") as f:  # one line per command that added runs
+            f.write(f"command: python benchmarks/shaping_tasks.py {' '.join(argv or sys.argv[1:])}\ncommit: {commit}\n")
     jobs = []
-    for actions in args.actions:
+    for actions in args.actions if not args.summarise_only else ():
         for task_seed in parse_seeds(args.task_seeds):
             n_terms = len(ShapingTask(task_seed, actions).term_kinds)
             for method in args.methods:

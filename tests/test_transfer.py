@@ -689,20 +689,18 @@ def test_a_term_whose_policy_solves_as_pi_o_does_is_not_called_adverse_for_its_s
     assert verdict(-0.31, return_on_r_o=-7.5, target_return=-7.5, target_reached_goal=False) == "adverse"
 
 
-def test_a_term_whose_policy_scores_far_below_pi_o_and_never_reached_the_goal_is_adverse():
+def test_a_term_whose_policy_never_reached_the_goal_and_earns_its_own_term_more_than_pi_o_is_adverse():
     # Mountain Car's away, |x_goal - x'|, on seed 0 of the benchmark: its policy stays far from the goal, where its
     # term pays it more than pi_o's path does
     solved = dict(target_return=97.0, target_reached_goal=True, own_term_lead_t=3.0)
     assert verdict(-0.12, return_on_r_o=-5.97, goal_share=0.0, **solved) == "adverse"
-    assert verdict(-0.12, return_on_r_o=93.31, goal_share=0.0, **solved) == "unused"  # approach there
-    assert verdict(-0.12, return_on_r_o=50.0, goal_share=0.0, **solved) == "unused"  # half of pi_o's: not far
-    assert verdict(-0.12, return_on_r_o=-160.0, target_return=-100.0, goal_share=0.0, own_term_lead_t=3.0) == (
-        "adverse"  # 60% worse
-    )
-    assert verdict(-0.12, return_on_r_o=float("nan"), goal_share=0.0, **solved) == "unused"  # not evaluated
-    # A policy whose acting did reach the goal in training has not learnt it yet; it did not move its optimum away
+    assert verdict(-0.12, return_on_r_o=float("nan"), goal_share=0.0, **solved) == "adverse"  # no return needed
+    # Where pi_o reached the goal once and ends at the loss, as the term's policy does
+    assert verdict(0.1, return_on_r_o=-10.0, target_return=-10.0, goal_share=0.0, own_term_lead_t=12.0) == "adverse"
+    # A policy whose acting did reach the goal in training has not moved its optimum away (approach there)
+    assert verdict(-0.12, return_on_r_o=93.31, goal_share=0.6, **solved) == "unused"
     assert verdict(-0.12, return_on_r_o=-10.0, goal_share=0.03, **solved) == "unused"
-    # No goal reached at all (NaN share): its return says nothing of where its optimum lies
+    # No goal reached at all (NaN share): a helpful term paid per step earns more of it than pi_o too
     assert verdict(-0.12, return_on_r_o=-10.0, target_return=-10.0, goal_share=math.nan, own_term_lead_t=3.0) == (
         "unused"
     )

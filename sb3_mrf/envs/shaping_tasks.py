@@ -72,11 +72,11 @@ class ShapingTask(gym.Env[np.ndarray, Any]):
 
     Observation: the position in ``[-1, 1]^2`` (float32); the layout is fixed by ``task_seed``, so it is not
     observed. ``r_o``: ``+100`` on the step that reaches the goal (which ends the episode), ``-0.05`` on every other
-    step. Time limit: 200 steps (Box), 120 (Discrete), as a truncation.
+    step. Time limit: ``BOX_HORIZON`` steps (Box, 200), ``GRID_HORIZON`` (Discrete, 150), as a truncation.
 
     :param task_seed: draws the layout, the terms and their scales
     :param actions: ``"box"``, a velocity in ``[-1, 1]^2`` scaled to at most 0.05 per axis, or ``"discrete"``, moves
-        on a 15 x 15 grid
+        on a ``GRID_SIZE`` x ``GRID_SIZE`` grid (25 x 25)
     :param kinds: the kinds of the terms, in any order (None: drawn from ``task_seed``: one helpful term on four
         tasks in five, up to two noise terms, up to one adverse and one decoy, at least one term in all)
     """

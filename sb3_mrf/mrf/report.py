@@ -26,18 +26,17 @@ RETURN_TOLERANCE = 0.1
 # was first on 13 of the 14 tasks with one, each time with one goal before pi_o followed (2 would miss all 13), and a
 # noise term's on one task.
 TEACHING_GOALS = 1
-# A term is also "adverse" when its own policy scores on r_o less than pi_o's by more than ADVERSE_RETURN_GAP of
-# |pi_o's return|, its acting never ended an episode at the goal while some policy's did, and its acting earned more
-# of its own term per step than pi_o's did, with Welch's t at least OWN_TERM_LEAD_T (SegmentTermRates). Eq. 6 trains
-# that policy on r_o + f_i from the buffer pi_o learns from: far below pi_o on r_o, never at the goal, and paid by
-# f_i for where it goes instead, f_i moved its optimum off the task's (Mountain Car's away, |x_goal - x'|: -6 beside
-# pi_o's 97, at similarity -0.12). A policy that did reach the goal in training and fails at the end has not learnt
-# the task yet: a noise term's, whose optimum is the task's, did on 2 of the 4 generated tasks where its final return
-# was that low. And one that earns no more of its term than pi_o does has not been led elsewhere: without the third
-# condition, 3 of the 9 terms the clause called adverse on task seeds 0-12 were noise terms whose policies had not
-# learnt the task. That condition was written after seeing those runs (docs/results.md): it is calibrated on them
-# until runs that measure it confirm it.
-ADVERSE_RETURN_GAP = 0.5
+# A term is also "adverse" when its acting never ended an episode at the goal while some policy's did, and its acting
+# earned more of its own term per step than pi_o's did, with Welch's t at least OWN_TERM_LEAD_T (SegmentTermRates).
+# Eq. 6 trains that policy on r_o + f_i from the buffer pi_o learns from: never at the goal, and paid by f_i for where
+# it goes instead, f_i moved its optimum off the task's (Mountain Car's away, |x_goal - x'|, pays for staying away). A
+# policy that earns no more of its term than pi_o's acting does was not led elsewhere by it: a noise term's, whose
+# optimum is the task's, that has not learnt the task yet. The clause asked first for a return on r_o far below
+# pi_o's (half of its size) and no own-term lead: on task seeds 0-12, 3 of the 9 terms it called adverse were such
+# noise terms. With the own-term lead, that return condition only blocked 3 right verdicts on task seeds 13-29 (where
+# pi_o had reached the goal once and ended at the loss), and is gone. Both changes were chosen on those seeds
+# (docs/results.md). Where no policy reached the goal (a NaN goal share) the clause does not apply: there a helpful
+# term paid per step, as the Quick start's Pendulum `upright`, earns more of it than pi_o too (t +1.6 at 6k steps).
 OWN_TERM_LEAD_T = 1.645
 # A term is "helpful" when its policy's acting segments earned more r_o beyond Q_o's value of pi_o than pi_o's own
 # did, with Welch's t at least HELPFUL_LEAD_T, the one-sided 5% level of "earned more" (SegmentAdvantages): Random
@@ -178,9 +177,8 @@ def verdict(
         return "adverse"
     if goals_before_target >= TEACHING_GOALS:  # False on NaN: its policy reached the goal before pi_o did
         return ABSORBED if target_reached_goal else "helpful"
-    far_below = return_on_r_o < target_return - ADVERSE_RETURN_GAP * abs(target_return)  # False on NaN
     # goal share 0, not NaN: some policy reached the goal, never this one; a NaN own-term lead is no evidence
-    if far_below and goal_share == 0 and own_term_lead_t >= OWN_TERM_LEAD_T:
+    if goal_share == 0 and own_term_lead_t >= OWN_TERM_LEAD_T:
         return "adverse"
     if acting_lead_t >= HELPFUL_LEAD_T:  # False on a NaN lead
         return "helpful"
