@@ -1,5 +1,6 @@
 """The generated shaping tasks: each term plays the role its kind names, on Box and Discrete actions alike."""
 
+import json
 import re
 
 import gymnasium as gym
@@ -174,7 +175,8 @@ def test_the_generated_tasks_benchmark_writes_the_confusion_matrix_and_the_trans
     kinds = ShapingTask(1, "discrete").term_kinds
     counts = [line.strip("| ").split(" | ")[1:] for line in summary[2:6]]
     assert sum(int(cell) for cells in counts for cell in cells) == len(kinds)  # one verdict per term
-    assert re.fullmatch(rf"Right: \d+ of {len(kinds)}; adverse or decoy terms called helpful: \d+\.", summary[7])
+    false_helpful = "adverse or decoy terms called helpful or absorbed"
+    assert re.fullmatch(rf"Right: \d+ of {len(kinds)}; {false_helpful}: \d+\.", summary[7])
     assert any(line.startswith("| discrete 1 | " + ", ".join(kinds) + " | ") for line in summary)
     totals = summary.index("| method | tasks | ends at the goal |")
     assert [line.rsplit(" | ", 1)[0] for line in summary[totals + 2 : totals + 5]] == [
@@ -189,4 +191,16 @@ def test_the_generated_tasks_benchmark_writes_the_confusion_matrix_and_the_trans
         *(f"oracle_discrete_1_term{i}.json" for i in range(3)),
         "sac_discrete_1.json",
     ]
-    assert "commit:" in (tmp_path / "versions.txt").read_text()
+    versions = (tmp_path / "versions.txt").read_text()
+    assert versions.count("commit:") == 1
+    # --summarise-only re-judges the stored evidence under the current rule, and trains nothing: evidence that calls
+    # every term adverse (never at the goal while a goal was reached, and paid more by its own term than pi_o)
+    mrf_path = tmp_path / "runs" / "mrf_discrete_1.json"
+    mrf = json.loads(mrf_path.read_text())
+    for row in mrf["report"]:
+        row |= {"similarity": 0.5, "goals_before_target": 0, "goal_share": 0.0, "own_term_lead_t": 9.0}
+    mrf_path.write_text(json.dumps(mrf))
+    subprocess.run([sys.executable, str(script), "--summarise-only", "--out", str(tmp_path)], check=True)
+    summary = (tmp_path / "summary.md").read_text()
+    assert f"| discrete 1 | {', '.join(kinds)} | {', '.join(['adverse'] * len(kinds))} |" in summary
+    assert (tmp_path / "versions.txt").read_text() == versions

@@ -453,6 +453,10 @@ def test_the_schedule_records_the_terms_rates_in_its_segments_and_loads_without_
     loaded = BehaviourSchedule.__new__(BehaviourSchedule)
     loaded.__setstate__(state)
     assert np.isnan(loaded.term_rates.own_term_lead()[0]).all()
+    for _ in range(10):  # and goes on scheduling, from its next segment
+        loaded.choose(loaded.segment_starts(), np.zeros((3, len(loaded.segment_starts()))), 1.0)
+        loaded.record_step(np.zeros(1), np.zeros(1, dtype=bool), shaping_rewards=np.ones((1, 2)))
+    assert loaded.term_rates.count.sum() > 0
 
 
 def test_the_schedule_closes_a_segment_with_q_o_at_the_next_start_or_at_the_episodes_end():

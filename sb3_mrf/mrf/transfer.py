@@ -442,7 +442,9 @@ class BehaviourSchedule:
         # A schedule pickled before it counted successes (e3d1702 and earlier), or the terms' rates (410560e and
         # earlier), starts counting them on load.
         state.setdefault("successes", Successes(len(state["acting_steps"])))
-        state.setdefault("term_rates", SegmentTermRates(len(state["acting_steps"])))
+        if "term_rates" not in state:
+            state["term_rates"] = SegmentTermRates(len(state["acting_steps"]))
+            state["term_rates"].start_envs(len(state["acting"]))  # no segment open: the running ones count not
         self.__dict__.update(state)
 
     def record_step(
