@@ -288,6 +288,10 @@ class MultiRewardReplayBuffer(ReplayBuffer):
         if self.episode_returns is not None:
             self.episode_returns.record(pos, self.rewards, np.asarray(done, dtype=bool), infos)
 
+    def latest_shaping_rewards(self) -> np.ndarray:
+        """The raw shaping rewards of the row ``add`` wrote last ``[n_envs, n]``."""
+        return self.shaping_rewards[(self.pos - 1) % self.buffer_size]
+
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> MultiRewardReplayBufferSamples:
         # The parent draws the env index inside `_get_samples`; the shaping rewards need the same one,
         # so the sampling is written out here with the parent's helpers.

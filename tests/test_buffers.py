@@ -93,6 +93,14 @@ def test_shaping_vector_lands_in_its_transition_row():
         np.testing.assert_array_equal(buffer.shaping_rewards[step % 8, 0], transition_shaping(step, 0))
 
 
+def test_the_latest_shaping_rewards_are_the_row_just_added_also_across_the_wrap():
+    buffer = make_buffer(buffer_size=10, n_envs=2)  # 5 rows of 2 sub-envs
+    for step in range(12):
+        add_steps(buffer, range(step, step + 1))
+        expected = np.stack([transition_shaping(step, env) for env in range(2)])
+        np.testing.assert_array_equal(buffer.latest_shaping_rewards(), expected)
+
+
 def test_samples_pair_each_transition_with_its_shaping_vector():
     np.random.seed(0)
     buffer = make_buffer(buffer_size=16)

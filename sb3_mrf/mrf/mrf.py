@@ -23,7 +23,6 @@ from sb3_mrf.buffers import (
     MultiRewardReplayBuffer,
     MultiRewardReplayBufferSamples,
     ShapingInfoError,
-    shaping_rewards_from_infos,
 )
 from sb3_mrf.evaluation import evaluate_components
 from sb3_mrf.mrf.checks import (
@@ -500,7 +499,7 @@ class MRF(OffPolicyAlgorithm):
         if self.behaviour_schedule is not None and self.num_timesteps - self.n_envs >= self.learning_starts:
             truncated = np.array([info.get("TimeLimit.truncated", False) for info in infos])
             succeeded = np.flatnonzero(dones & ~truncated & (reward > 0))  # the goal: a terminal step that pays
-            shaping_rewards = shaping_rewards_from_infos(infos, len(self.shaping_names))  # the buffer checked them
+            shaping_rewards = replay_buffer.latest_shaping_rewards()  # as the buffer read and checked them
             self.behaviour_schedule.record_step(reward, dones, succeeded, self.num_timesteps, shaping_rewards)
 
     def dump_logs(self) -> None:
