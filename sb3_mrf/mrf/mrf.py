@@ -495,6 +495,8 @@ class MRF(OffPolicyAlgorithm):
         infos: list[dict[str, Any]],
     ) -> None:
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        if self.behaviour_schedule is not None:  # before `learning_starts` too: the first choice needs to know
+            self.behaviour_schedule.observe_episode_ends(dones)
         # `num_timesteps` has already counted this step: the schedule acted if it had reached `learning_starts` before.
         if self.behaviour_schedule is not None and self.num_timesteps - self.n_envs >= self.learning_starts:
             truncated = np.array([info.get("TimeLimit.truncated", False) for info in infos])

@@ -59,11 +59,13 @@ class TransferConfig:
         replay holds what its policy can do (``pi_o`` explores, and every learner learns off-policy from the one
         buffer); False: it samples, as SAC-X's scheduled intentions do
     :param segment_length: steps per segment that ``pi_o`` acts, under ``behaviour="scheduled"``
-    :param auxiliary_segment_length: steps per segment that an auxiliary acts; None: to the episode's end
+    :param auxiliary_segment_length: steps per segment that an auxiliary acts, from any segment's start; None: an
+        auxiliary acts whole episodes from the env's reset, the auxiliaries taking turns (``BehaviourSchedule``)
     :param initial_share: the auxiliaries' share of the segments at the start of training
     :param final_share: their share after annealing
     :param anneal_fraction: the fraction of training over which the share anneals linearly
-    :param greedy_fraction: the part of the auxiliaries' share given to the one that ``Q_o`` rates best
+    :param greedy_fraction: where ``auxiliary_segment_length`` is set, the part of the auxiliaries' share given to
+        the one that ``Q_o`` rates best
     :param diagnostic_interval: under ``objective="sac"``, the gradient steps between two computations of lambda,
         Eq. 5 and the fusion, which feed ``MRF.fusion_stats`` and the shaping report
     """
@@ -350,19 +352,27 @@ class BehaviourSchedule:
     """
     Which policy acts in each sub-env: ``pi_o`` or an auxiliary policy, chosen afresh every segment.
 
-    A segment is ``segment_length`` steps when ``pi_o`` acts it and ``auxiliary_segment_length`` when an auxiliary
-    does, or the rest of an episode, by default an auxiliary's (``TransferConfig``). In a sparse task a goal needs one
-    policy's steps in a row: on Mountain Car, with auxiliary segments of 100 steps, one seed failed with both
-    auxiliary policies at 93 on ``r_o``. Where the task's reward needs two skills in turn, short segments compose
-    them: on Hungry-Thirsty (drink, then walk to the food and eat) 20 steps, for ``pi_o`` too.
+    A segment is ``segment_length`` steps when ``pi_o`` acts it. The auxiliaries' segments take one of two forms
+    (``TransferConfig.auxiliary_segment_length``):
 
-    At a segment's start the auxiliaries together get the share ``auxiliary_share(progress)``, annealed linearly
-    from ``initial_share`` to ``final_share`` over the first ``anneal_fraction`` of training; ``pi_o`` keeps the
-    rest. Within the auxiliaries' share, ``greedy_fraction`` goes to the auxiliary whose action the target critic
-    rates highest at the segment's start state, the rest is uniform over the auxiliaries. The rating does not need
-    a policy to have been chosen before, and the uniform part keeps every auxiliary tried while ``Q_o`` has not yet
-    seen the task's reward. ``pi_o`` is left out of the rating: while ``Q_o`` cannot tell the policies apart its
-    argmax is noise, and giving that noise to ``pi_o`` starves the auxiliaries.
+    - **Whole episodes** (None, the default). At an episode's start the auxiliaries together get the share
+      ``auxiliary_share(progress)``, annealed linearly from ``initial_share`` to ``final_share`` over the first
+      ``anneal_fraction`` of training, and take turns in it; the auxiliary whose turn it is acts from the env's
+      reset to the episode's end, and ``pi_o`` acts every other episode. An auxiliary that reaches the goal when
+      evaluated from the start state then stores that path in the replay. Where auxiliaries took over mid-episode,
+      and the one that ``Q_o`` rated best at the takeover state got half their share, 8 of 40 generated tasks' runs
+      had an auxiliary reach the goal in evaluation while it stored no goal in training, having acted 0.5-6.3% of
+      the steps; ``pi_o`` never followed on those (docs/results.md).
+    - **Segments of ``auxiliary_segment_length`` steps**, or the rest of the episode if it ends first, from any
+      segment's start. Where the task's reward needs two skills in turn, short segments compose them: on
+      Hungry-Thirsty (drink, then walk to the food and eat) 20 steps, for ``pi_o`` too. At a segment's start the
+      auxiliaries get the annealed share, of which ``greedy_fraction`` goes to the auxiliary whose action the target
+      critic rates highest at the segment's start state and the rest is uniform over the auxiliaries. ``pi_o`` is
+      left out of the rating: while ``Q_o`` cannot tell the policies apart its argmax is noise, and giving that noise
+      to ``pi_o`` starves the auxiliaries.
+
+    In a sparse task a goal needs one policy's steps in a row: on Mountain Car, with auxiliary segments of 100
+    steps, one seed failed with both auxiliary policies at 93 on ``r_o``.
 
     :param n_envs: sub-envs
     :param n_auxiliary: ``m``
@@ -380,6 +390,8 @@ class BehaviourSchedule:
         self.segment_length, self.auxiliary_segment_length = config.segment_length, config.auxiliary_segment_length
         self.initial_share, self.final_share = config.initial_share, config.final_share
         self.anneal_fraction, self.greedy_fraction = config.anneal_fraction, config.greedy_fraction
+        self.whole_episodes = config.auxiliary_segment_length is None
+        self.next_turn = 0  # under whole episodes: the auxiliary whose turn is next
         self.rng = np.random.default_rng(seed)
         self.advantages = SegmentAdvantages(n_auxiliary + 1, discount)
         self.term_rates = SegmentTermRates(n_auxiliary + 1)
@@ -396,6 +408,7 @@ class BehaviourSchedule:
         """Every sub-env (of ``n_envs``) starts a new segment at its next step, acted by ``pi_o`` until chosen."""
         self.acting = np.full(n_envs, self.n_auxiliary)  # the component acting in each sub-env; pi_o is index m
         self.steps_left = np.zeros(n_envs, dtype=np.int64)  # 0: a new segment starts at the next step
+        self.at_episode_start = np.ones(n_envs, dtype=bool)  # the env was just reset
         self.advantages.start_envs(n_envs)
         self.term_rates.start_envs(n_envs)
 
@@ -430,17 +443,42 @@ class BehaviourSchedule:
         self.advantages.open(envs, start_values=ratings[-1])
         self.term_rates.close(envs, self.acting[envs])
         self.term_rates.open(envs)
-        probabilities = self.choice_probabilities(ratings, progress_remaining)  # [E, C]
-        draws = self.rng.random((len(envs), 1))
-        self.acting[envs] = (draws > probabilities.cumsum(axis=1)).sum(axis=1).clip(max=self.n_auxiliary)
+        if self.whole_episodes:
+            self.acting[envs] = self.take_turns(envs, progress_remaining)
+        else:
+            probabilities = self.choice_probabilities(ratings, progress_remaining)  # [E, C]
+            draws = self.rng.random((len(envs), 1))
+            self.acting[envs] = (draws > probabilities.cumsum(axis=1)).sum(axis=1).clip(max=self.n_auxiliary)
         chosen = self.acting[envs]
         # An auxiliary acting to the episode's end gets more steps than any episode has: `record_step` ends it.
         auxiliary_steps = self.auxiliary_segment_length or np.iinfo(np.int64).max
         self.steps_left[envs] = np.where(chosen == self.n_auxiliary, self.segment_length, auxiliary_steps)
 
+    def take_turns(self, envs: np.ndarray, progress_remaining: float) -> np.ndarray:
+        """
+        Under whole episodes, the component that acts the segment starting in each sub-env of ``envs``: at an
+        episode's start the next auxiliary in turn with probability ``auxiliary_share``, ``pi_o`` otherwise.
+        """
+        chosen = np.full(len(envs), self.n_auxiliary)
+        to_auxiliary = self.at_episode_start[envs] & (
+            self.rng.random(len(envs)) < self.auxiliary_share(progress_remaining)
+        )
+        turns = self.next_turn + np.arange(to_auxiliary.sum())
+        chosen[to_auxiliary] = turns % self.n_auxiliary
+        self.next_turn = int((self.next_turn + len(turns)) % self.n_auxiliary)
+        return chosen
+
+    def observe_episode_ends(self, dones: np.ndarray) -> None:
+        """Which sub-envs' episodes ended at this step, so that their next step is an episode's start."""
+        self.at_episode_start = np.array(dones, dtype=bool)
+
     def __setstate__(self, state: dict) -> None:
         # A schedule pickled before it counted successes (e3d1702 and earlier), or the terms' rates (410560e and
-        # earlier), starts counting them on load.
+        # earlier), starts counting them on load; one pickled before whole episodes (58429f9 and earlier) takes
+        # them up where it had auxiliaries act to the episode's end, from the next episode's start.
+        state.setdefault("whole_episodes", state["auxiliary_segment_length"] is None)
+        state.setdefault("next_turn", 0)
+        state.setdefault("at_episode_start", np.zeros(len(state["acting"]), dtype=bool))
         state.setdefault("successes", Successes(len(state["acting_steps"])))
         if "term_rates" not in state:
             state["term_rates"] = SegmentTermRates(len(state["acting_steps"]))
