@@ -322,8 +322,8 @@ def test_auxiliary_share_anneals_linearly_then_stays_at_its_final_value():
     assert shares == pytest.approx([0.5, 0.3, 0.1, 0.1, 0.1])
 
 
-def test_choose_draws_each_component_with_its_probability():
-    schedule = schedule_of(20_000, 2, initial_share=0.5, greedy_fraction=0.5, seed=0)
+def test_segments_draw_each_component_with_its_probability():
+    schedule = schedule_of(20_000, 2, initial_share=0.5, greedy_fraction=0.5, auxiliary_segment_length=10, seed=0)
     ratings = np.tile([[0.0], [1.0], [1.0]], (1, 20_000))  # auxiliary 1 rated best everywhere, pi_o last
     schedule.choose(np.arange(20_000), ratings, progress_remaining=1.0)
     frequencies = np.bincount(schedule.acting, minlength=3) / 20_000
@@ -353,17 +353,48 @@ def test_an_auxiliary_acts_its_own_segment_length_and_pi_o_the_shorter_one():
     assert len(schedule.segment_starts()) == 1000
 
 
-def test_by_default_an_auxiliary_acts_to_its_episodes_end():
-    schedule = schedule_of(1000, 1, segment_length=2, seed=1)
+def step_schedule(schedule: BehaviourSchedule, dones: np.ndarray) -> None:
+    """One step of every sub-env, as MRF records it."""
+    schedule.observe_episode_ends(dones)
+    schedule.record_step(np.zeros(len(dones)), dones)
+
+
+def test_by_default_an_auxiliary_acts_whole_episodes_from_the_reset_and_pi_o_the_rest():
+    schedule = schedule_of(1000, 1, segment_length=2, initial_share=0.5, seed=1)
     schedule.choose(np.arange(1000), np.zeros((2, 1000)), progress_remaining=1.0)
     auxiliary = schedule.acting == 0
-    assert 0 < auxiliary.sum() < 1000
+    assert 400 < auxiliary.sum() < 600  # the share, at the episodes' start
     for _ in range(2):
-        schedule.record_step(np.zeros(1000), np.zeros(1000, dtype=bool))
+        step_schedule(schedule, np.zeros(1000, dtype=bool))
     assert schedule.segment_starts().tolist() == np.flatnonzero(~auxiliary).tolist()  # pi_o's segments only
     assert schedule.steps_left[auxiliary].min() > 10**9
-    schedule.record_step(np.zeros(1000), np.ones(1000, dtype=bool))
+    # Mid-episode, pi_o's next segment is pi_o's again: an auxiliary starts only from the reset.
+    schedule.choose(schedule.segment_starts(), np.zeros((2, 1000 - auxiliary.sum())), progress_remaining=1.0)
+    assert (schedule.acting[~auxiliary] == 1).all()
+    step_schedule(schedule, np.ones(1000, dtype=bool))
     assert len(schedule.segment_starts()) == 1000
+    schedule.choose(np.arange(1000), np.zeros((2, 1000)), progress_remaining=1.0)
+    assert 400 < (schedule.acting == 0).sum() < 600
+
+
+def test_the_auxiliaries_take_turns_at_the_episodes_start_whatever_q_o_rates():
+    schedule = schedule_of(1, 3, initial_share=0.99, final_share=0.99, seed=0)
+    ratings = np.array([[0.0], [9.0], [0.0], [0.0]])  # auxiliary 1 rated best: under turns, no matter
+    chosen = []
+    for _ in range(300):
+        schedule.choose(np.array([0]), ratings, progress_remaining=1.0)
+        chosen.append(int(schedule.acting[0]))
+        step_schedule(schedule, np.ones(1, dtype=bool))
+    by_auxiliary = [component for component in chosen if component < 3]
+    assert len(by_auxiliary) > 280
+    assert by_auxiliary == [turn % 3 for turn in range(len(by_auxiliary))]
+
+
+def test_the_first_choice_after_learning_starts_mid_episode_goes_to_pi_o():
+    schedule = schedule_of(2, 1, initial_share=0.99, final_share=0.99, seed=0)
+    schedule.observe_episode_ends(np.array([False, True]))  # a step before learning starts: sub-env 1 was reset
+    schedule.choose(np.array([0, 1]), np.zeros((2, 2)), progress_remaining=1.0)
+    assert schedule.acting.tolist() == [1, 0]
 
 
 def test_a_segments_advantage_is_its_discounted_return_on_r_o_minus_q_o_of_pi_o_at_its_start():
@@ -732,7 +763,7 @@ def test_random_walks_shaping_report_calls_approach_helpful_and_away_not(capsys)
     assert "Shaping report" in printed and "away" in printed  # printed at the end of training
     report = model.shaping_report(eval_env=gym.make("RandomWalk-v0"), n_eval_episodes=1)
     verdicts = {row.name: row.verdict for row in report.rows}
-    assert verdicts["approach"] == "helpful"
+    assert verdicts["approach"] in ("helpful", "absorbed")  # absorbed: its acting reached the goal before pi_o's
     # In 600 steps with [32] nets, away's policy at its mode reached the goal on this seed, and its row says unused;
     # the slow test below asks for adverse on 4 of 5 seeds at the zoo entry's settings.
     assert verdicts["away"] in ("adverse", "unused")
