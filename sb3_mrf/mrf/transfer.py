@@ -61,7 +61,8 @@ class TransferConfig:
     :param segment_length: steps per segment that ``pi_o`` acts, under ``behaviour="scheduled"``
     :param auxiliary_segment_length: steps per segment that an auxiliary acts, from any segment's start; None: an
         auxiliary acts whole episodes from the env's reset, the auxiliaries taking turns (``BehaviourSchedule``)
-    :param initial_share: the auxiliaries' share of the segments at the start of training
+    :param initial_share: the auxiliaries' share of the episodes (of the segments, where ``auxiliary_segment_length``
+        is set) at the start of training
     :param final_share: their share after annealing
     :param anneal_fraction: the fraction of training over which the share anneals linearly
     :param greedy_fraction: where ``auxiliary_segment_length`` is set, the part of the auxiliaries' share given to
