@@ -609,13 +609,14 @@ def test_learning_with_the_episode_return_bound_keeps_random_walks_goal_returns_
     assert shares and all(0.0 <= share <= 1.0 for share in shares)
 
 
-@pytest.fixture(scope="module", params=[("box", 2, 10_000), ("discrete", 6, 20_000)], ids=["box-2", "discrete-6"])
+@pytest.fixture(scope="module", params=[("box", 2, 20_000), ("discrete", 6, 20_000)], ids=["box-2", "discrete-6"])
 def generated_task_run(request) -> tuple[MRF, ShapingReport, int]:
     """
-    MRF's default on a generated task at the benchmark's settings, where SAC on ``r_o`` alone never reached the goal in
-    20k steps and MRF's auxiliary policy for the helpful term reached it first (``results/shaping_tasks_dev_c``). The
-    Discrete task runs the benchmark's 20k steps: at 10k the schedule anneals twice as fast, and nothing reached the
-    goal.
+    MRF's default on a generated task at the benchmark's settings (20k steps), where SAC on ``r_o`` alone never reached
+    the goal in 20k steps and MRF's auxiliary policy for the helpful term reached it first
+    (``results/shaping_tasks_dev_c``). At 10k the schedule anneals twice as fast: on the Discrete task nothing reached
+    the goal, and on the Box task, with whole-episode turns, ``pi_o`` reached it in training and its mode did not
+    at the end.
     """
     actions, task_seed, steps = request.param
     model = MRF(
