@@ -495,14 +495,16 @@ class MRF(OffPolicyAlgorithm):
         infos: list[dict[str, Any]],
     ) -> None:
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
-        if self.behaviour_schedule is not None:  # before `learning_starts` too: the first choice needs to know
-            self.behaviour_schedule.observe_episode_ends(dones)
+        schedule = self.behaviour_schedule
+        if schedule is None:
+            return
+        schedule.observe_episode_ends(dones)  # before `learning_starts` too: the first choice needs to know
         # `num_timesteps` has already counted this step: the schedule acted if it had reached `learning_starts` before.
-        if self.behaviour_schedule is not None and self.num_timesteps - self.n_envs >= self.learning_starts:
+        if self.num_timesteps - self.n_envs >= self.learning_starts:
             truncated = np.array([info.get("TimeLimit.truncated", False) for info in infos])
             succeeded = np.flatnonzero(dones & ~truncated & (reward > 0))  # the goal: a terminal step that pays
             shaping_rewards = replay_buffer.latest_shaping_rewards()  # as the buffer read and checked them
-            self.behaviour_schedule.record_step(reward, dones, succeeded, self.num_timesteps, shaping_rewards)
+            schedule.record_step(reward, dones, succeeded, self.num_timesteps, shaping_rewards)
 
     def dump_logs(self) -> None:
         if self.behaviour_schedule is not None:

@@ -359,7 +359,7 @@ class BehaviourSchedule:
     - **Whole episodes** (None, the default). At an episode's start the auxiliaries together get the share
       ``auxiliary_share(progress)``, annealed linearly from ``initial_share`` to ``final_share`` over the first
       ``anneal_fraction`` of training, and take turns in it; the auxiliary whose turn it is acts from the env's
-      reset to the episode's end, and ``pi_o`` acts every other episode. An auxiliary that reaches the goal when
+      reset to the episode's end, and ``pi_o`` acts the other episodes. An auxiliary that reaches the goal when
       evaluated from the start state then stores that path in the replay. Where auxiliaries took over mid-episode,
       and the one that ``Q_o`` rated best at the takeover state got half their share, 8 of 40 generated tasks' runs
       had an auxiliary reach the goal in evaluation while it stored no goal in training, having acted 0.5-6.3% of
@@ -391,7 +391,6 @@ class BehaviourSchedule:
         self.segment_length, self.auxiliary_segment_length = config.segment_length, config.auxiliary_segment_length
         self.initial_share, self.final_share = config.initial_share, config.final_share
         self.anneal_fraction, self.greedy_fraction = config.anneal_fraction, config.greedy_fraction
-        self.whole_episodes = config.auxiliary_segment_length is None
         self.next_turn = 0  # under whole episodes: the auxiliary whose turn is next
         self.rng = np.random.default_rng(seed)
         self.advantages = SegmentAdvantages(n_auxiliary + 1, discount)
@@ -404,6 +403,11 @@ class BehaviourSchedule:
     @property
     def n_envs(self) -> int:
         return len(self.acting)
+
+    @property
+    def whole_episodes(self) -> bool:
+        """Whether auxiliaries act whole episodes from the reset, in turns (``auxiliary_segment_length=None``)."""
+        return self.auxiliary_segment_length is None
 
     def start_segments(self, n_envs: int) -> None:
         """Every sub-env (of ``n_envs``) starts a new segment at its next step, acted by ``pi_o`` until chosen."""
@@ -477,7 +481,6 @@ class BehaviourSchedule:
         # A schedule pickled before it counted successes (e3d1702 and earlier), or the terms' rates (410560e and
         # earlier), starts counting them on load; one pickled before whole episodes (58429f9 and earlier) takes
         # them up where it had auxiliaries act to the episode's end, from the next episode's start.
-        state.setdefault("whole_episodes", state["auxiliary_segment_length"] is None)
         state.setdefault("next_turn", 0)
         state.setdefault("at_episode_start", np.zeros(len(state["acting"]), dtype=bool))
         state.setdefault("successes", Successes(len(state["acting_steps"])))
