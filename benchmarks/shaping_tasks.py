@@ -245,13 +245,12 @@ def summarise(runs: list[dict[str, Any]]) -> str:
     return "\n".join([*lines, "", transfer_summary(mrf_runs)]) + "\n"
 
 
-def transfer_summary(mrf_runs: list[dict[str, Any]]) -> str:
+def transfer_counts(mrf_runs: list[dict[str, Any]]) -> tuple[int, int, int, int]:
     """
-    Issue 48's figures: where an auxiliary policy reached the goal in an evaluation, whether ``pi_o`` did too and
-    within 20% of the budget after it, and on how many runs ``pi_o`` ends at least at its best auxiliary's return.
+    Issue 48's counts: the runs where an auxiliary policy reached the goal in an evaluation, those where ``pi_o`` did
+    too, and within 20% of the budget after it, and the runs where ``pi_o`` ends at least at its best auxiliary's
+    return.
     """
-    if not mrf_runs:
-        return ""
     taught = [
         run
         for run in mrf_runs
@@ -263,11 +262,76 @@ def transfer_summary(mrf_runs: list[dict[str, Any]]) -> str:
         followed += target_goal == target_goal
         within += target_goal - auxiliary_goal <= 0.2 * run["steps"]  # False on NaN
     as_good = sum(outcome(run)[1] >= max(run["evaluations"][-1][name] for name in run["names"]) for run in mrf_runs)
+    return len(taught), followed, within, as_good
+
+
+def transfer_summary(mrf_runs: list[dict[str, Any]]) -> str:
+    """``transfer_counts`` in a sentence."""
+    if not mrf_runs:
+        return ""
+    taught, followed, within, as_good = transfer_counts(mrf_runs)
     return (
-        f"Transfer: an auxiliary policy reached the goal on {len(taught)} of {len(mrf_runs)} runs; pi_o reached it "
+        f"Transfer: an auxiliary policy reached the goal on {taught} of {len(mrf_runs)} runs; pi_o reached it "
         f"too on {followed}, within 20% of the budget after it on {within}. pi_o's final return is at least its best "
         f"auxiliary's on {as_good} of {len(mrf_runs)}."
     )
+
+
+def read_runs(folder: str) -> list[dict[str, Any]]:
+    """Every run stored in ``folder``'s ``runs/``."""
+    runs_dir = os.path.join(folder, "runs")
+    runs = []
+    for name in sorted(os.listdir(runs_dir)):
+        with open(os.path.join(runs_dir, name)) as f:
+            runs.append(json.load(f))
+    return runs
+
+
+def paired_comparison(runs: list[dict[str, Any]], baseline_runs: list[dict[str, Any]]) -> str:
+    """
+    MRF's runs against another form's on the same tasks (at equal counted steps), as markdown: issue 48's counts on
+    each side, the tasks where only one side ends at the goal with the exact two-sided sign test, and ``pi_o``'s first
+    goal (never: the budget plus one evaluation) with the paired two-sided Wilcoxon test.
+    """
+    from scipy.stats import binomtest, wilcoxon
+
+    def by_task(some_runs: list[dict[str, Any]]) -> dict[tuple[str, int], dict[str, Any]]:
+        return {(run["actions"], run["task_seed"]): run for run in some_runs if run["method"] == "mrf"}
+
+    ours, theirs = by_task(runs), by_task(baseline_runs)
+    tasks = sorted(set(ours) & set(theirs))
+    if not tasks:
+        return "No task has an MRF run on both sides."
+    lines = [
+        f"Paired on {len(tasks)} tasks (this folder | the other):",
+        "",
+        "| side | aux reached / pi_o reached / within 20% | ends at the goal | final >= best aux | first goal, mean |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    ends, first_goals = {}, {}
+    for side, side_runs in (("this", ours), ("other", theirs)):
+        paired = [side_runs[task] for task in tasks]
+        ends[side] = [outcome(run)[1] >= REACHED for run in paired]
+        first_goals[side] = []
+        for run in paired:
+            goal, interval = outcome(run)[0], run["evaluations"][1]["step"] - run["evaluations"][0]["step"]
+            first_goals[side].append(goal if goal == goal else run["steps"] + interval)  # NaN: never
+        counts = transfer_counts(paired)
+        lines.append(
+            f"| {side} | {counts[0]} / {counts[1]} / {counts[2]} | {sum(ends[side])} | {counts[3]} | "
+            f"{sum(first_goals[side]) / len(tasks):.0f} |"
+        )
+    only_ours = sum(a and not b for a, b in zip(ends["this"], ends["other"], strict=True))
+    only_theirs = sum(b and not a for a, b in zip(ends["this"], ends["other"], strict=True))
+    sign_p = binomtest(only_ours, only_ours + only_theirs).pvalue if only_ours + only_theirs else 1.0
+    differs = any(a != b for a, b in zip(first_goals["this"], first_goals["other"], strict=True))
+    wilcoxon_p = wilcoxon(first_goals["this"], first_goals["other"]).pvalue if differs else 1.0
+    lines += [
+        "",
+        f"Ends at the goal on one side only: this {only_ours}, the other {only_theirs} (sign test p = {sign_p:.2f}). "
+        f"First goal: Wilcoxon p = {wilcoxon_p:.2f}.",
+    ]
+    return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -285,6 +349,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True)
     parser.add_argument(
         "--summarise-only", action="store_true", help="train nothing: re-judge and summarise the runs in --out"
+    )
+    parser.add_argument(
+        "--compare-with",
+        nargs="+",
+        default=[],
+        help="folders of another form's runs on the same tasks: the summary ends with the paired comparison",
     )
     args = parser.parse_args(argv)
     from sb3_mrf.envs.shaping_tasks import ShapingTask
@@ -313,11 +383,11 @@ def main(argv: list[str] | None = None) -> int:
             run = {**future.result(), "commit": commit}
             with open(os.path.join(runs_dir, run_name(*job) + ".json"), "w") as f:
                 json.dump(run, f, indent=1, default=float)
-    runs = []
-    for name in sorted(os.listdir(runs_dir)):
-        with open(os.path.join(runs_dir, name)) as f:
-            runs.append(json.load(f))
+    runs = read_runs(args.out)
     summary = summarise(runs)
+    if args.compare_with:
+        baseline_runs = [run for folder in args.compare_with for run in read_runs(folder)]
+        summary += "\n" + paired_comparison(runs, baseline_runs)
     with open(os.path.join(args.out, "summary.md"), "w") as f:
         f.write(summary)
     print(summary)

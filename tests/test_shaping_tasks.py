@@ -204,3 +204,28 @@ def test_the_generated_tasks_benchmark_writes_the_confusion_matrix_and_the_trans
     summary = (tmp_path / "summary.md").read_text()
     assert f"| discrete 1 | {', '.join(kinds)} | {', '.join(['adverse'] * len(kinds))} |" in summary
     assert (tmp_path / "versions.txt").read_text() == versions
+
+
+def test_the_paired_comparison_counts_each_side_on_the_shared_tasks_and_tests_the_difference():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parent.parent / "benchmarks" / "shaping_tasks.py"
+    spec = importlib.util.spec_from_file_location("shaping_tasks_benchmark", path)
+    benchmark = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(benchmark)
+
+    def run(task_seed: int, auxiliary: list[float], target: list[float]) -> dict:
+        pairs = enumerate(zip(auxiliary, target, strict=True))
+        evaluations = [{"step": 1000 * (i + 1), "term_0": aux, "target": tgt} for i, (aux, tgt) in pairs]
+        return {"method": "mrf", "actions": "box", "task_seed": task_seed, "steps": 10_000, "names": ["term_0"],
+                "evaluations": evaluations}  # fmt: skip
+
+    ours = [run(0, [99, 99, 99], [-10, 99, 99]), run(1, [99, 99, 99], [-10, -10, 99]), run(2, [-10] * 3, [-10] * 3)]
+    theirs = [run(0, [99, 99, 99], [-10, -10, -10]), run(1, [-10, 99, 99], [-10, -10, 99]), run(7, [99] * 3, [99] * 3)]
+    lines = benchmark.paired_comparison(ours, theirs).splitlines()
+    assert lines[0] == "Paired on 2 tasks (this folder | the other):"
+    # task 0: ours follows 1000 steps after the auxiliary, theirs never (counted as the budget plus one evaluation)
+    assert lines[4] == "| this | 2 / 2 / 2 | 2 | 2 | 2500 |"
+    assert lines[5] == "| other | 2 / 1 / 1 | 1 | 1 | 7000 |"
+    assert lines[7].startswith("Ends at the goal on one side only: this 1, the other 0 (sign test p = 1.00). ")
