@@ -203,6 +203,6 @@ class ShapingTask(gym.Env[np.ndarray, Any]):
 
 
 def make_shaping_task(task_seed: int = 0, actions: str = "box", kinds: tuple[str, ...] | None = None) -> gym.Env:
-    """A generated task under its time limit (``BOX_HORIZON`` steps with Box actions, ``GRID_HORIZON`` with Discrete)."""
+    """A generated task under its time limit: ``BOX_HORIZON`` steps with Box actions, ``GRID_HORIZON`` with Discrete."""
     task = ShapingTask(task_seed, actions, kinds)
     return gym.wrappers.TimeLimit(task, max_episode_steps=task.max_episode_steps)
