@@ -25,6 +25,7 @@ policies are deterministic). The evaluations only log, outside ``num_timesteps``
 import argparse
 import json
 import os
+import shlex
 import subprocess
 import sys
 import time
@@ -364,7 +365,8 @@ def main(argv: list[str] | None = None) -> int:
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
     if not args.summarise_only:
         with open(os.path.join(args.out, "versions.txt"), "a") as f:  # one line per command that added runs
-            f.write(f"command: python benchmarks/shaping_tasks.py {' '.join(argv or sys.argv[1:])}\ncommit: {commit}\n")
+            command = shlex.join(["python", "benchmarks/shaping_tasks.py", *(argv or sys.argv[1:])])
+            f.write(f"command: {command}\ncommit: {commit}\n")
     jobs = []
     for actions in args.actions if not args.summarise_only else ():
         for task_seed in parse_seeds(args.task_seeds):
