@@ -314,9 +314,9 @@ def paired_comparison(runs: list[dict[str, Any]], baseline_runs: list[dict[str, 
         paired = [side_runs[task] for task in tasks]
         ends[side] = [outcome(run)[1] >= REACHED for run in paired]
         first_goals[side] = []
-        for run in paired:
-            goal, interval = outcome(run)[0], run["evaluations"][1]["step"] - run["evaluations"][0]["step"]
-            first_goals[side].append(goal if goal == goal else run["steps"] + interval)  # NaN: never
+        for run in paired:  # NaN (never): one evaluation interval past the budget; evaluations start at one interval
+            goal = outcome(run)[0]
+            first_goals[side].append(goal if goal == goal else run["steps"] + run["evaluations"][0]["step"])
         counts = transfer_counts(paired)
         lines.append(
             f"| {side} | {counts[0]} / {counts[1]} / {counts[2]} | {sum(ends[side])} | {counts[3]} | "

@@ -609,8 +609,11 @@ def test_learning_with_the_episode_return_bound_keeps_random_walks_goal_returns_
     assert shares and all(0.0 <= share <= 1.0 for share in shares)
 
 
-@pytest.fixture(scope="module", params=[("box", 2, 20_000), ("discrete", 6, 20_000)], ids=["box-2", "discrete-6"])
-def generated_task_run(request) -> tuple[MRF, ShapingReport, int]:
+GENERATED_TASK_STEPS = 20_000  # the benchmark's budget
+
+
+@pytest.fixture(scope="module", params=[("box", 2), ("discrete", 6)], ids=["box-2", "discrete-6"])
+def generated_task_run(request) -> tuple[MRF, ShapingReport]:
     """
     MRF's default on a generated task at the benchmark's settings (20k steps), where SAC on ``r_o`` alone never reached
     the goal in 20k steps and MRF's auxiliary policy for the helpful term reached it first
@@ -618,7 +621,7 @@ def generated_task_run(request) -> tuple[MRF, ShapingReport, int]:
     the goal, and on the Box task, with whole-episode turns, ``pi_o`` reached it in training and its mode did not
     at the end.
     """
-    actions, task_seed, steps = request.param
+    actions, task_seed = request.param
     model = MRF(
         "MlpPolicy",
         make_shaping_task(task_seed, actions),
@@ -626,23 +629,23 @@ def generated_task_run(request) -> tuple[MRF, ShapingReport, int]:
         learning_starts=1000,
         seed=0,
     )
-    model.learn(steps)
-    return model, model.shaping_report(eval_env=make_shaping_task(task_seed, actions), n_eval_episodes=1), steps
+    model.learn(GENERATED_TASK_STEPS)
+    return model, model.shaping_report(eval_env=make_shaping_task(task_seed, actions), n_eval_episodes=1)
 
 
 @pytest.mark.slow
 def test_pi_o_follows_the_auxiliary_that_found_the_goal_within_a_fifth_of_the_budget(generated_task_run):
-    model, report, steps = generated_task_run
+    model, report = generated_task_run
     helpful = model.env.get_attr("term_kinds")[0].index("helpful")
     first_goal = model.behaviour_schedule.successes.first_step  # [C], pi_o last
     assert first_goal[helpful] < first_goal[-1], "the helpful term's policy should reach the goal first"
-    assert first_goal[-1] - first_goal[helpful] <= 0.2 * steps
+    assert first_goal[-1] - first_goal[helpful] <= 0.2 * GENERATED_TASK_STEPS
     assert report.target_return > 90  # and pi_o ends at the goal: +100 less its steps' cost
 
 
 @pytest.mark.slow
 def test_the_report_credits_the_term_that_taught_and_calls_the_adverse_one_adverse(generated_task_run):
-    model, report, _ = generated_task_run
+    model, report = generated_task_run
     verdicts = dict(zip(model.env.get_attr("term_kinds")[0], (row.verdict for row in report.rows), strict=True))
     assert verdicts["helpful"] in ("helpful", "absorbed")
     assert verdicts["adverse"] == "adverse"
