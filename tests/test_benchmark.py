@@ -18,7 +18,9 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_mrf import MRF
 from sb3_mrf.benchmark.aggregation import (
+    CONTENDER,
     collect,
+    comparison_rows,
     group_runs,
     read_archive,
     report_rows,
@@ -792,6 +794,28 @@ def test_the_oracle_term_is_the_term_of_the_best_mean_final_return_on_the_seeds_
     summary = Path(tmp_path, "summary.md").read_text()
     assert "| MountainCarContinuous-v0 | oracle_term | 3 | 200 | 60.0 [60.0, 60.0] |" in summary
     assert f"- {notes[1]}" in summary
+
+
+def test_the_comparison_says_ahead_only_at_p_below_005_and_compares_equal_steps_only(tmp_path):
+    ten_high = {("RandomWalk-v0", CONTENDER, seed): _curve(0.0, 90.0 + seed) for seed in range(10)}
+    runs = {
+        **ten_high,
+        **{("RandomWalk-v0", "sac", seed): _curve(0.0, float(seed)) for seed in range(10)},
+        # interleaved with the contender's finals: neither side is ahead
+        **{("RandomWalk-v0", "sac_pbrs", seed): _curve(0.0, 90.5 + seed) for seed in range(10)},
+        **{("RandomWalk-v0", "mrf_paper", seed): _curve(50.0, 99.0 + seed) for seed in range(10)},
+        ("RandomWalk-v0", "dqn", 0): RunRecord(np.array([100, 300]), np.array([0.0, 0.0])),
+        ("MountainCarContinuous-v0", "sac", 0): _curve(0.0, 1.0),  # no contender on this env: no row
+    }
+    rows = {row["method"]: row for row in comparison_rows(group_runs(runs))}
+    assert set(rows) == {"sac", "sac_pbrs", "mrf_paper", "dqn"}
+    assert rows["sac"]["final"] == "ahead" and rows["sac"]["final_p_ahead"] < 0.001
+    assert rows["sac_pbrs"]["final"] == "level" and rows["sac_pbrs"]["final_p_ahead"] > 0.05
+    assert rows["mrf_paper"]["final"] == "behind" and rows["mrf_paper"]["auc"] == "behind"
+    assert rows["dqn"]["final"] == "not compared (unequal steps)"
+    write_tables([], [], str(tmp_path), comparison=list(rows.values()))
+    table = Path(tmp_path, "comparison.md").read_text()
+    assert "| RandomWalk-v0 | sac | 10 | 200 | ahead | 0.00 | 1.00 | ahead |" in table
 
 
 def test_orso_yml_is_each_box_envs_sac_entry_with_the_terms_mrf_gets():

@@ -3,7 +3,9 @@
 ``aggregate`` writes ``summary.md``/``summary.csv`` (final and area-under-curve IQM with 95% stratified-bootstrap
 CIs from ``rliable``, and the fraction of solved seeds; with the oracle single term's row, ``with_oracle_term``),
 ``lambda.md``/``lambda.csv``, ``report.csv`` and ``verdicts.md`` (each MRF run's final shaping report, and its
-verdicts counted over seeds), the ``raw.npz`` archive and the figures of ``sb3_mrf.benchmark.plots``.
+verdicts counted over seeds), ``comparison.md``/``comparison.csv`` (MRF's default against every other method:
+"ahead", "level" or "behind" by one-sided rank tests), the ``raw.npz`` archive and the figures of
+``sb3_mrf.benchmark.plots``.
 """
 
 import csv
@@ -23,6 +25,7 @@ from sb3_mrf.benchmark.records import (
     final_window,
     iqm_with_ci,
     solve_fraction,
+    standing,
 )
 from sb3_mrf.mrf.report import REPORT_COLUMNS, VERDICTS, verdict_of_evidence
 
@@ -179,6 +182,36 @@ def summarise(results: dict[tuple[str, str], MethodResult]) -> list[dict[str, An
     return sorted(rows, key=lambda row: (row["env"], order.get(row["method"], len(order))))
 
 
+# The method every other one is set beside in comparison.md
+CONTENDER = "mrf_default"
+
+
+def comparison_rows(results: dict[tuple[str, str], MethodResult], contender: str = CONTENDER) -> list[dict[str, Any]]:
+    """
+    Per env with runs of ``contender``: its final return and AUC against each other method's, as ``standing`` words
+    them (one-sided Mann-Whitney U, "ahead" or "behind" only at p < 0.05), over each method's own seeds.
+
+    A method whose runs end at another step than the contender's is not compared: sample efficiency is only
+    comparable at equal counted steps.
+    """
+    rows = []
+    for (env_id, method), other in results.items():
+        mine = results.get((env_id, contender))
+        if mine is None or method == contender:
+            continue
+        steps = int(other.timesteps[-1])
+        row: dict[str, Any] = {"env": env_id, "method": method, "seeds": len(other.seeds), "steps": steps}
+        for name, scores in (("final", lambda c: c[:, -1]), ("auc", area_under_curve)):
+            if other.timesteps[-1] == mine.timesteps[-1]:
+                word, p_higher, p_lower = standing(scores(mine.curves), scores(other.curves))
+            else:
+                word, p_higher, p_lower = "not compared (unequal steps)", float("nan"), float("nan")
+            row |= {name: word, f"{name}_p_ahead": p_higher, f"{name}_p_behind": p_lower}
+        rows.append(row)
+    order = {m: i for i, m in enumerate(ROW_ORDER)}
+    return sorted(rows, key=lambda row: (row["env"], order.get(row["method"], len(order))))
+
+
 def lambda_rows(results: dict[tuple[str, str], MethodResult], small: float = 0.1) -> list[dict[str, Any]]:
     """
     Per MRF method and auxiliary component: final lambda and similarity over seeds, and seeds below ``small``.
@@ -263,14 +296,18 @@ def write_tables(
     out: str,
     report: Sequence[dict[str, Any]] = (),
     oracle: Sequence[str] = (),
+    comparison: Sequence[dict[str, Any]] = (),
 ) -> None:
     """
-    ``summary.csv``/``summary.md``, ``lambda.csv``/``lambda.md``, ``report.csv`` and ``verdicts.md`` in ``out``.
+    ``summary.csv``/``summary.md``, ``lambda.csv``/``lambda.md``, ``report.csv``, ``verdicts.md`` and
+    ``comparison.csv``/``comparison.md`` in ``out``.
 
     :param oracle: ``with_oracle_term``'s lines, listed under the summary table
+    :param comparison: ``comparison_rows``
     """
     os.makedirs(out, exist_ok=True)
-    for name, table in (("summary", rows), ("lambda", lambdas), ("report", report)):
+    tables = (("summary", rows), ("lambda", lambdas), ("report", report), ("comparison", comparison))
+    for name, table in tables:
         if not table:
             continue
         columns = list(table[0])
@@ -305,7 +342,7 @@ def write_tables(
         lines += [f"- {line}" for line in oracle]
     with open(os.path.join(out, "summary.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
-    for name, table in (("lambda", lambdas), ("verdicts", verdict_counts(list(report)))):
+    for name, table in (("lambda", lambdas), ("verdicts", verdict_counts(list(report))), ("comparison", comparison)):
         if not table:
             continue
         columns = list(table[0])
@@ -399,7 +436,7 @@ def aggregate(specs: Sequence[RunSpec], out: str) -> tuple[list[dict[str, Any]],
     runs = collect(specs, archive)
     results, oracle = with_oracle_term(group_runs(runs))
     rows, lambdas = summarise(results), lambda_rows(results)
-    write_tables(rows, lambdas, out, report_rows(runs), oracle)
+    write_tables(rows, lambdas, out, report_rows(runs), oracle, comparison_rows(results))
     write_raw(group_runs(archive | runs), out)
     plot_all(results, out)
     return rows, lambdas

@@ -78,6 +78,24 @@ def iqm_curve_with_ci(curves: np.ndarray, reps: int = 500, seed: int = 0) -> tup
     return point["m"], interval["m"]
 
 
+# "Ahead" and "behind" need a one-sided p below this; otherwise the two are level
+SIGNIFICANCE = 0.05
+
+
+def standing(these: np.ndarray, others: np.ndarray, alpha: float = SIGNIFICANCE) -> tuple[str, float, float]:
+    """
+    Where ``these`` scores ``[seeds]`` stand against ``others`` (independent runs): one-sided Mann-Whitney U tests.
+
+    :return: ("ahead", "behind" or "level", p that these are higher, p that they are lower)
+    """
+    from scipy.stats import mannwhitneyu
+
+    higher = float(mannwhitneyu(these, others, alternative="greater").pvalue)
+    lower = float(mannwhitneyu(these, others, alternative="less").pvalue)
+    word = "ahead" if higher < alpha else "behind" if lower < alpha else "level"
+    return word, higher, lower
+
+
 def final_window(values: np.ndarray, fraction: float = 0.1) -> np.ndarray:
     """Mean over the last ``fraction`` of the records ``[T, n]`` (at least one): a final value less noisy than
     the last record, which is one batch's mean."""
