@@ -390,6 +390,39 @@ def test_the_auxiliaries_take_turns_at_the_episodes_start_whatever_q_o_rates():
     assert by_auxiliary == [turn % 3 for turn in range(len(by_auxiliary))]
 
 
+def test_pi_o_acts_its_drawn_share_of_episodes_at_its_mode_and_auxiliaries_as_configured():
+    schedule = schedule_of(1, 2, segment_length=3, initial_share=0.4, final_share=0.4, seed=0)
+    episodes = []  # per episode: who acted, and whether each of its steps was at the mode
+    for _ in range(2000):
+        steps = []
+        for step in range(7):  # three of pi_o's segments in an episode
+            if len(schedule.segment_starts()):
+                schedule.choose(schedule.segment_starts(), np.zeros((3, 1)), progress_remaining=1.0)
+            steps.append((int(schedule.acting[0]), bool(schedule.acting_at_mode(auxiliary_at_mode=False)[0])))
+            step_schedule(schedule, np.array([step == 6]))
+        episodes.append(steps)
+    by_target = [[mode for _, mode in steps] for steps in episodes if steps[0][0] == 2]
+    assert all(len(set(modes)) == 1 for modes in by_target)  # drawn once, for the whole episode
+    assert np.mean([modes[0] for modes in by_target]) == pytest.approx(0.25, abs=0.03)
+    assert not any(mode for steps in episodes if steps[0][0] < 2 for _, mode in steps)  # auxiliary_at_mode=False
+    schedule.acting[:] = 0
+    assert schedule.acting_at_mode(auxiliary_at_mode=True).tolist() == [True]
+
+
+def test_a_training_step_of_an_episode_drawn_for_the_mode_is_predicts_action():
+    env = ShapingRewardWrapper(gym.make("Pendulum-v1"), {"upright": lambda obs, action, next_obs, info: next_obs[0]})
+    model = MRF("MlpPolicy", env, seed=0, **TINY).learn(TINY["learning_starts"] + 10)
+    schedule = model.behaviour_schedule
+    schedule.acting[:], schedule.steps_left[:] = model.n_auxiliary, 5  # pi_o, mid-segment
+    expected, _ = model.predict(model._last_obs, deterministic=True)
+    for at_mode in (True, False):
+        schedule.target_at_mode[:] = at_mode
+        actions = [model._sample_action(TINY["learning_starts"])[0] for _ in range(2)]
+        # (allclose: the action went through SB3's scaling to [-1, 1] and back)
+        assert np.allclose(actions[0], expected, atol=1e-6) is at_mode
+        assert np.allclose(actions[0], actions[1], atol=1e-6) is at_mode  # sampling differs from draw to draw
+
+
 def test_the_first_choice_after_learning_starts_mid_episode_goes_to_pi_o():
     schedule = schedule_of(2, 1, initial_share=0.99, final_share=0.99, seed=0)
     schedule.observe_episode_ends(np.array([False, True]))  # a step before learning starts: sub-env 1 was reset

@@ -37,10 +37,11 @@ def test_the_presets_and_their_names_are_one_config_each():
             config.episode_return_bound,
             config.self_imitates,
             config.auxiliary_at_mode,
+            config.target_mode_share,
         )
 
-    assert mechanisms(TransferConfig.paper()) == ("bound", False, False, False, False, False)
-    assert mechanisms(TransferConfig.guided()) == ("sac", True, True, True, True, True)
+    assert mechanisms(TransferConfig.paper()) == ("bound", False, False, False, False, False, 0.0)
+    assert mechanisms(TransferConfig.guided()) == ("sac", True, True, True, True, True, 0.25)
     assert TransferConfig.paper(behaviour="scheduled").scheduled  # a preset with one field changed
 
 
@@ -80,6 +81,7 @@ def test_mrf_takes_a_preset_a_config_or_a_dict_of_fields():
         ({"guide_coef": float("nan")}, "guide_coef must be a finite number >= 0 (0: no guided pull), got nan"),
         ({"episode_return_bound": "yes"}, "episode_return_bound must be True or False, got 'yes'"),
         ({"auxiliary_at_mode": 1}, "auxiliary_at_mode must be True or False, got 1"),
+        ({"target_mode_share": 1.5}, "target_mode_share must lie in [0, 1] (0: pi_o always samples), got 1.5"),
         (
             {"self_imitation_coef": -0.5},
             "self_imitation_coef must be a finite number >= 0 (0: no self-imitation), got -0.5",

@@ -481,7 +481,7 @@ class MRF(OffPolicyAlgorithm):
             ratings = self.rate_component_actions(self.policy.features(obs_tensor))  # [C, n_envs]
             schedule.choose(starting, ratings[:, starting].cpu().numpy(), self._current_progress_remaining)
         acting = th.as_tensor(schedule.acting, device=self.device)
-        at_mode = acting != self.n_auxiliary if self.transfer.auxiliary_at_mode else None
+        at_mode = th.as_tensor(schedule.acting_at_mode(self.transfer.auxiliary_at_mode), device=self.device)
         with self.policy.acting_as(acting, at_mode):
             return super()._sample_action(learning_starts, action_noise, n_envs)
 

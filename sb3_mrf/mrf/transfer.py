@@ -58,6 +58,9 @@ class TransferConfig:
     :param auxiliary_at_mode: an auxiliary acts its segments at its policy's mode, not by sampling it, so that the
         replay holds what its policy can do (``pi_o`` explores, and every learner learns off-policy from the one
         buffer); False: it samples, as SAC-X's scheduled intentions do
+    :param target_mode_share: under whole episodes, the share of ``pi_o``'s episodes that it acts at its mode, as
+        ``predict`` does, instead of sampling: the replay then holds the states that ``predict``'s actions lead to,
+        and ``Q_o`` learns what they are worth (``BehaviourSchedule``); 0: ``pi_o`` always samples
     :param segment_length: steps per segment that ``pi_o`` acts, under ``behaviour="scheduled"``
     :param auxiliary_segment_length: steps per segment that an auxiliary acts, from any segment's start; None: an
         auxiliary acts whole episodes from the env's reset, the auxiliaries taking turns (``BehaviourSchedule``)
@@ -77,6 +80,7 @@ class TransferConfig:
     episode_return_bound: bool = True
     self_imitation_coef: float = 1.0
     auxiliary_at_mode: bool = True
+    target_mode_share: float = 0.25
     segment_length: int = 100
     auxiliary_segment_length: int | None = None
     initial_share: float = 0.5
@@ -124,6 +128,9 @@ class TransferConfig:
                 )
         if self.final_share > self.initial_share:
             raise ValueError(f"final_share ({self.final_share}) must not exceed initial_share ({self.initial_share})")
+        if not 0.0 <= self.target_mode_share <= 1.0:
+            share = self.target_mode_share
+            raise ValueError(f"target_mode_share must lie in [0, 1] (0: pi_o always samples), got {share}")
         if not 0.0 < self.anneal_fraction <= 1.0:
             raise ValueError(f"anneal_fraction must lie in (0, 1], got {self.anneal_fraction}")
         if not 0.0 <= self.greedy_fraction <= 1.0:
@@ -149,6 +156,7 @@ class TransferConfig:
                 "episode_return_bound": False,
                 "self_imitation_coef": 0.0,
                 "auxiliary_at_mode": False,
+                "target_mode_share": 0.0,
                 **overrides,
             }
         )
@@ -372,6 +380,11 @@ class BehaviourSchedule:
       left out of the rating: while ``Q_o`` cannot tell the policies apart its argmax is noise, and giving that noise
       to ``pi_o`` starves the auxiliaries.
 
+    Under whole episodes, ``pi_o`` acts ``target_mode_share`` of its episodes at its mode, drawn at each episode's
+    start. Its sampled acting can reach a goal tens of times while its mode, which ``predict`` acts, ends at the loss:
+    on a generated task ``Q_o`` rated standing at a wall beside the goal above the step into it, on states that only
+    the mode visited and the replay never held (docs/mrf.md, "Where the transfer still misses").
+
     In a sparse task a goal needs one policy's steps in a row: on Mountain Car, with auxiliary segments of 100
     steps, one seed failed with both auxiliary policies at 93 on ``r_o``.
 
@@ -391,6 +404,7 @@ class BehaviourSchedule:
         self.segment_length, self.auxiliary_segment_length = config.segment_length, config.auxiliary_segment_length
         self.initial_share, self.final_share = config.initial_share, config.final_share
         self.anneal_fraction, self.greedy_fraction = config.anneal_fraction, config.greedy_fraction
+        self.target_mode_share = config.target_mode_share
         self.next_turn = 0  # under whole episodes: the auxiliary whose turn is next
         self.rng = np.random.default_rng(seed)
         self.advantages = SegmentAdvantages(n_auxiliary + 1, discount)
@@ -412,6 +426,7 @@ class BehaviourSchedule:
     def start_segments(self, n_envs: int) -> None:
         """Every sub-env (of ``n_envs``) starts a new segment at its next step, acted by ``pi_o`` until chosen."""
         self.acting = np.full(n_envs, self.n_auxiliary)  # the component acting in each sub-env; pi_o is index m
+        self.target_at_mode = np.zeros(n_envs, dtype=bool)  # whether pi_o acts the running episode at its mode
         self.steps_left = np.zeros(n_envs, dtype=np.int64)  # 0: a new segment starts at the next step
         self.at_episode_start = np.ones(n_envs, dtype=bool)  # the env was just reset
         self.advantages.start_envs(n_envs)
@@ -462,16 +477,25 @@ class BehaviourSchedule:
     def take_turns(self, envs: np.ndarray, progress_remaining: float) -> np.ndarray:
         """
         Under whole episodes, the component that acts the segment starting in each sub-env of ``envs``: at an
-        episode's start the next auxiliary in turn with probability ``auxiliary_share``, ``pi_o`` otherwise.
+        episode's start the next auxiliary in turn with probability ``auxiliary_share``, ``pi_o`` otherwise, which
+        then acts the episode at its mode with probability ``target_mode_share``.
         """
         chosen = np.full(len(envs), self.n_auxiliary)
-        to_auxiliary = self.at_episode_start[envs] & (
-            self.rng.random(len(envs)) < self.auxiliary_share(progress_remaining)
-        )
+        starting = self.at_episode_start[envs]
+        to_auxiliary = starting & (self.rng.random(len(envs)) < self.auxiliary_share(progress_remaining))
+        self.target_at_mode[envs[starting]] = self.rng.random(starting.sum()) < self.target_mode_share
         turns = self.next_turn + np.arange(to_auxiliary.sum())
         chosen[to_auxiliary] = turns % self.n_auxiliary
         self.next_turn = int((self.next_turn + len(turns)) % self.n_auxiliary)
         return chosen
+
+    def acting_at_mode(self, auxiliary_at_mode: bool) -> np.ndarray:
+        """
+        Whether the component acting in each sub-env acts at its mode: an auxiliary where ``auxiliary_at_mode``
+        (``TransferConfig``), ``pi_o`` in the episodes drawn for it.
+        """
+        is_target = self.acting == self.n_auxiliary
+        return np.where(is_target, self.target_at_mode, auxiliary_at_mode)
 
     def observe_episode_ends(self, dones: np.ndarray) -> None:
         """Which sub-envs' episodes ended at this step, so that their next step is an episode's start."""
@@ -482,6 +506,9 @@ class BehaviourSchedule:
         # earlier), starts counting them on load; one pickled before whole episodes (58429f9 and earlier) takes
         # them up where it had auxiliaries act to the episode's end, from the next episode's start.
         state.setdefault("next_turn", 0)
+        # pickled before pi_o acted episodes at its mode (the model's config reads the field's default: so does this)
+        state.setdefault("target_mode_share", TransferConfig.target_mode_share)
+        state.setdefault("target_at_mode", np.zeros(len(state["acting"]), dtype=bool))
         state.setdefault("at_episode_start", np.zeros(len(state["acting"]), dtype=bool))
         state.setdefault("successes", Successes(len(state["acting_steps"])))
         if "term_rates" not in state:
