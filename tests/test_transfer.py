@@ -409,6 +409,15 @@ def test_pi_o_acts_its_drawn_share_of_episodes_at_its_mode_and_auxiliaries_as_co
     assert schedule.acting_at_mode(auxiliary_at_mode=True).tolist() == [True]
 
 
+def test_at_a_target_mode_share_of_0_the_schedule_draws_only_who_acts_as_before_the_share_existed():
+    schedule = schedule_of(4, 2, target_mode_share=0.0, seed=3)
+    schedule.choose(np.arange(4), np.zeros((3, 4)), progress_remaining=1.0)  # four episode starts
+    reference = np.random.default_rng(3)
+    reference.random(4)  # one draw per start: auxiliary or pi_o
+    assert schedule.rng.random() == reference.random()
+    assert not schedule.target_at_mode.any()
+
+
 def test_a_training_step_of_an_episode_drawn_for_the_mode_is_predicts_action():
     env = ShapingRewardWrapper(gym.make("Pendulum-v1"), {"upright": lambda obs, action, next_obs, info: next_obs[0]})
     model = MRF("MlpPolicy", env, seed=0, **TINY).learn(TINY["learning_starts"] + 10)

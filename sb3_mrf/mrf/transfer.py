@@ -483,7 +483,8 @@ class BehaviourSchedule:
         chosen = np.full(len(envs), self.n_auxiliary)
         starting = self.at_episode_start[envs]
         to_auxiliary = starting & (self.rng.random(len(envs)) < self.auxiliary_share(progress_remaining))
-        self.target_at_mode[envs[starting]] = self.rng.random(starting.sum()) < self.target_mode_share
+        if self.target_mode_share > 0:  # no draw at 0: the schedule's draws are then those of the runs before it
+            self.target_at_mode[envs[starting]] = self.rng.random(starting.sum()) < self.target_mode_share
         turns = self.next_turn + np.arange(to_auxiliary.sum())
         chosen[to_auxiliary] = turns % self.n_auxiliary
         self.next_turn = int((self.next_turn + len(turns)) % self.n_auxiliary)
