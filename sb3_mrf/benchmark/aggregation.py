@@ -146,6 +146,12 @@ def with_oracle_term(
     return results, notes
 
 
+def in_row_order(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``rows`` by env, then by method in ``ROW_ORDER`` (methods it lacks last)."""
+    order = {m: i for i, m in enumerate(ROW_ORDER)}
+    return sorted(rows, key=lambda row: (row["env"], order.get(row["method"], len(order))))
+
+
 def summarise(results: dict[tuple[str, str], MethodResult]) -> list[dict[str, Any]]:
     """One row per (env, method): final and AUC IQM with CIs, and the solve fraction."""
     rows = []
@@ -178,8 +184,7 @@ def summarise(results: dict[tuple[str, str], MethodResult]) -> list[dict[str, An
                 "dense_final_ci_high": dense[2],
             }
         )
-    order = {m: i for i, m in enumerate(ROW_ORDER)}
-    return sorted(rows, key=lambda row: (row["env"], order.get(row["method"], len(order))))
+    return in_row_order(rows)
 
 
 # The method every other one is set beside in comparison.md
@@ -201,15 +206,15 @@ def comparison_rows(results: dict[tuple[str, str], MethodResult], contender: str
             continue
         steps = int(other.timesteps[-1])
         row: dict[str, Any] = {"env": env_id, "method": method, "seeds": len(other.seeds), "steps": steps}
+        equal_steps = steps == mine.timesteps[-1]
         for name, scores in (("final", lambda c: c[:, -1]), ("auc", area_under_curve)):
-            if other.timesteps[-1] == mine.timesteps[-1]:
+            if equal_steps:
                 word, p_higher, p_lower = standing(scores(mine.curves), scores(other.curves))
             else:
                 word, p_higher, p_lower = "not compared (unequal steps)", float("nan"), float("nan")
             row |= {name: word, f"{name}_p_ahead": p_higher, f"{name}_p_behind": p_lower}
         rows.append(row)
-    order = {m: i for i, m in enumerate(ROW_ORDER)}
-    return sorted(rows, key=lambda row: (row["env"], order.get(row["method"], len(order))))
+    return in_row_order(rows)
 
 
 def lambda_rows(results: dict[tuple[str, str], MethodResult], small: float = 0.1) -> list[dict[str, Any]]:
