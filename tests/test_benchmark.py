@@ -193,6 +193,8 @@ KEPT_RECIPES = {
     "sac_gsde": (("sac", "sac_gsde.yml"), None),
     "tqc": (("tqc", "tqc_original.yml"), None),
 }
+# Added since e3d1702: the oracle single term's runs and ORSO (reward_selection_methods), and SAC at MRF's nets
+ADDED_BASELINES = {"sac_mrf_nets"}
 # ...and the env_wrapper each set where it set one (elsewhere: the entry's): the Discrete SAC baselines' MRF with
 # n = 0, sac_novelty's term, and the paper's shaping list of the paper's methods where the entry's adds to it
 NOVELTY = "sb3_mrf.shaping_sets.CountNoveltyShaping"
@@ -205,7 +207,15 @@ KEPT_WRAPPERS = {
         EMPTY,
     ],
     ("HungryThirsty-v0", "sac"): [EMPTY],
-    ("HungryThirsty-v0", "sac_rs"): [SUMMED, EMPTY],
+    # summed shaping sums every term of MRF's entry: since e3d1702 it adds the entry's novelty term, where it has one
+    ("HungryThirsty-v0", "sac_rs"): [{NOVELTY: {"beta": 1.0}}, SUMMED, EMPTY],
+    ("MountainCarContinuousShaped-v1", "sac_rs"): [{NOVELTY: {"beta": 1.0, "bin_size": [0.1, 0.01]}}, SUMMED],
+    ("MountainCarContinuous-v0", "sac_rs"): ["sb3_mrf.shaping_sets.MountainCarContinuousShaping", SUMMED],
+    ("LunarLanderContinuousSparse-v3", "sac_rs"): [
+        {"sb3_mrf.wrappers.SummedShapingTerm": {"keep_terms": False}},
+        SUMMED,
+    ],
+    ("HopperShaped-v5", "sac_rs"): [SUMMED],
     ("HungryThirsty-v0", "sac_novelty"): [EMPTY, {NOVELTY: {"beta": 1.0}}, SUMMED, EMPTY],
     ("MountainCarContinuousShaped-v1", "sac_novelty"): [
         EMPTY,
@@ -231,7 +241,7 @@ def reward_selection_methods(env_id: str) -> set[str]:
 def test_the_kept_methods_run_the_algo_conf_and_wrappers_they_ran_before(env_id):
     setup = ENVS[env_id]
     kept = [method for method in setup.methods if method in KEPT_RECIPES]
-    assert set(setup.methods) - set(kept) == reward_selection_methods(env_id)  # tested below
+    assert set(setup.methods) - set(kept) - ADDED_BASELINES == reward_selection_methods(env_id)  # tested below
     for method in kept:
         spec = make_run_spec(env_id, method, 0, "full", "out")
         box, discrete = KEPT_RECIPES[method]
@@ -841,3 +851,11 @@ def test_a_tiny_orso_run_trains_through_the_zoo_and_saves_its_model(tmp_path):
     np.testing.assert_array_equal(np.load(os.path.join(spec.run_dir, "evaluations.npz"))["timesteps"], [150, 300])
     [row] = summarise(group_runs(collect([spec])))
     assert (row["env"], row["method"], row["seeds"], row["steps"]) == ("MountainCarContinuousShaped-v1", "orso", 1, 300)
+
+
+def test_sac_at_mrfs_nets_is_the_zoos_sac_with_the_mrf_entrys_policy_kwargs():
+    spec = make_run_spec("LunarLanderContinuousSparse-v3", "sac_mrf_nets", 0, "full", "out")
+    assert (spec.algo, os.path.basename(spec.conf)) == ("sac", "sac_original.yml")
+    assert spec.hyperparams["policy_kwargs"] == "dict(net_arch=[64, 64])"
+    zoo_sac = make_run_spec("LunarLanderContinuousSparse-v3", "sac", 0, "full", "out")
+    assert "policy_kwargs" not in zoo_sac.hyperparams  # the zoo's [256, 256]

@@ -179,6 +179,15 @@ def novelty_bonus_wrappers(env_id: str) -> list[Any]:
     return [EMPTY_SHAPING, *novelty, SUMMED_SHAPING]
 
 
+def summed_shaping(env_id: str) -> list[Any]:
+    """
+    The ``env_wrapper`` list of ``sac_rs``: ``mrf.yml``'s entry's (its shaping set, and any term it adds to the env's,
+    such as a novelty bonus), then every term summed into the reward. Summed shaping sums what MRF fuses: a term that
+    MRF's entry adds goes to this baseline too (issue 47), where ``sac_shaping.yml``'s entry sums the env's own terms.
+    """
+    return [*entry_wrappers(env_id), SUMMED_SHAPING]
+
+
 def term_method(term: int) -> str:
     """The name of the oracle single term's run on term ``term`` of the env's ``mrf.yml`` entry."""
     return f"sac_term{term}"
@@ -228,9 +237,9 @@ METHODS: dict[str, Method] = {
         ),
         Method(
             "sac_rs",
-            "SAC on r_o + sum_i f_i, summed shaping",
-            Recipe("sac", "sac_shaping.yml"),
-            single_reward_mrf(lambda env_id, setup: [SUMMED_SHAPING]),
+            "SAC on r_o + sum_i f_i, summed shaping, over every term of mrf.yml's entry (its novelty term included)",
+            Recipe("sac", "sac_shaping.yml", lambda env_id, setup: {"env_wrapper": summed_shaping(env_id)}),
+            single_reward_mrf(lambda env_id, setup: summed_shaping(env_id)),
         ),
         Method(
             "sac_pbrs",
@@ -284,6 +293,14 @@ METHODS: dict[str, Method] = {
         ),
         Method("dqn", "SB3's DQN on r_o", Recipe("dqn", "dqn_original.yml"), actions="Discrete"),
         Method("sac_gsde", "the zoo's tuned SAC with gSDE on r_o (Mountain Car)", Recipe("sac", "sac_gsde.yml")),
+        # MRF's Lunar Lander entry learns at [64, 64], the zoo's SAC at [256, 256]: both sizes are a baseline
+        Method(
+            "sac_mrf_nets",
+            "SAC on r_o at the network sizes of mrf.yml's entry, where they differ from the zoo's (Lunar Lander)",
+            Recipe("sac", "sac_original.yml", lambda env_id, setup: {"policy_kwargs": entry_policy_kwargs(env_id)}),
+            actions="Box",
+            envs=("LunarLanderContinuousSparse-v3",),
+        ),
         Method(
             "tqc",
             "sb3-contrib's TQC on r_o with the zoo's tuned entry of the underlying task",
@@ -368,7 +385,7 @@ ENVS: dict[str, EnvSetup] = {
         solve_threshold=50.0,
         discrete=False,
         shaping_terms=("summed",),
-        methods=(*BASELINES, *PAPER_METHODS, *TRANSFER_METHODS, "tqc"),
+        methods=(*BASELINES, *PAPER_METHODS, *TRANSFER_METHODS, "tqc", "sac_mrf_nets"),
         dense_return=True,
         small_hyperparams={"learning_starts": 2_000},
         # the paper's four terms, where mrf.yml's entry ships their sum as the only term
@@ -518,6 +535,11 @@ def entry_wrappers(env_id: str) -> list[Any]:
     """The ``env_wrapper`` list of the env's ``mrf.yml`` entry (the zoo takes one wrapper or a list; none: empty)."""
     wrappers = read_zoo_entry(config_path(MRF_CONF), env_id).get("env_wrapper") or []
     return [wrappers] if isinstance(wrappers, str | dict) else list(wrappers)
+
+
+def entry_policy_kwargs(env_id: str) -> str:
+    """The ``policy_kwargs`` of the env's ``mrf.yml`` entry, as the zoo reads them (a string of a dict)."""
+    return read_zoo_entry(config_path(MRF_CONF), env_id)["policy_kwargs"]
 
 
 def wrapper_name(wrapper: str | dict[str, Any]) -> str:
