@@ -33,6 +33,8 @@ from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
+import numpy as np
+
 # A return above this on r_o reached the goal: the goal pays +100, and no episode costs more than 10 in steps.
 REACHED = 50.0
 METHODS = ("mrf", "sac", "oracle")
@@ -127,7 +129,6 @@ def stored_successes(model: Any) -> dict[str, Any]:
     each component's successes in training, and over the stored steps of episodes that ended at the goal, how many
     there are, their mean return ``G`` from that step, ``Q_o`` of the stored action and ``Q_o`` of ``pi_o``'s mode.
     """
-    import numpy as np
     import torch as th
 
     schedule, buffer = model.behaviour_schedule, model.replay_buffer
@@ -162,6 +163,13 @@ def first_reach(evaluations: list[dict[str, Any]], names: list[str]) -> float:
 def outcome(run: dict[str, Any]) -> tuple[float, float]:
     """``pi_o``'s first goal step and final return on ``r_o``."""
     return first_reach(run["evaluations"], ["target"]), run["evaluations"][-1]["target"]
+
+
+def first_goal_or_never(run: dict[str, Any]) -> float:
+    """``pi_o``'s first goal step, never counting as one evaluation interval past the budget (evaluations start at one
+    interval): the step that a paired test compares."""
+    goal = outcome(run)[0]
+    return goal if goal == goal else run["steps"] + run["evaluations"][0]["step"]
 
 
 def best_oracle(runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -205,11 +213,13 @@ def summarise(runs: list[dict[str, Any]]) -> str:
         lines.append(f"| {kind} | " + " | ".join(str(confusion[(kind, verdict)]) for verdict in VERDICTS) + " |")
     right = sum(count for (kind, found), count in confusion.items() if found in KIND_VERDICTS[kind])
     # absorbed is helpful early: calling an adverse or decoy term either is the error a user pays for
-    false_helpful = sum(confusion[(kind, found)] for kind in ("adverse", "decoy") for found in ("helpful", "absorbed"))
+    false_credit = {
+        found: sum(confusion[(kind, found)] for kind in ("adverse", "decoy")) for found in ("helpful", "absorbed")
+    }
     lines += [
         "",
         f"Right: {right} of {sum(confusion.values())}; adverse or decoy terms called helpful or absorbed: "
-        f"{false_helpful}.",
+        f"{sum(false_credit.values())} (helpful {false_credit['helpful']}).",
         "",
         "",
         "| task | kinds | verdicts | first auxiliary goal | MRF: first goal, final | SAC on r_o "
@@ -243,7 +253,33 @@ def summarise(runs: list[dict[str, Any]]) -> str:
         tasks = sum(1 for task in by_task.values() if (task["oracle"] if method == "oracle" else method in task))
         if tasks:
             lines.append(f"| {method} | {tasks} | {at_goal[method]} |")
-    return "\n".join([*lines, "", transfer_summary(mrf_runs)]) + "\n"
+    return "\n".join([*lines, "", transfer_summary(mrf_runs), "", oracle_comparison(by_task)]) + "\n"
+
+
+def oracle_comparison(by_task: dict[tuple[str, int], dict[str, Any]], resamples: int = 2000) -> str:
+    """
+    Issue 48's last target, as docs/results.md ("Frozen for confirmation") states it: on the tasks with an MRF run
+    and the oracle single term's, the mean paired difference of the first goal (MRF's step minus the oracle's, never
+    one evaluation past the budget) with its 95% bootstrap CI over tasks; MRF is later only where the CI lies above 0.
+    """
+    pairs = [
+        (first_goal_or_never(task["mrf"]), first_goal_or_never(best_oracle(task["oracle"])))
+        for task in by_task.values()
+        if "mrf" in task and task["oracle"]
+    ]
+    if not pairs:
+        return ""
+    ours, oracle = np.array(pairs).T
+    differences = ours - oracle
+    rng = np.random.default_rng(0)
+    means = differences[rng.integers(len(differences), size=(resamples, len(differences)))].mean(axis=1)
+    low, high = np.percentile(means, [2.5, 97.5])
+    verdict = "later than the oracle" if low > 0 else "not later than the oracle"
+    return (
+        f"First goal against the oracle single term, on {len(pairs)} tasks: MRF's mean {ours.mean():.0f}, the "
+        f"oracle's {oracle.mean():.0f}; MRF minus the oracle {differences.mean():+.0f} [{low:+.0f}, {high:+.0f}] "
+        f"(95% bootstrap CI, {resamples} resamples): {verdict}."
+    )
 
 
 def transfer_counts(mrf_runs: list[dict[str, Any]]) -> tuple[int, int, int, int]:
@@ -313,10 +349,7 @@ def paired_comparison(runs: list[dict[str, Any]], baseline_runs: list[dict[str, 
     for side, side_runs in (("this", ours), ("other", theirs)):
         paired = [side_runs[task] for task in tasks]
         ends[side] = [outcome(run)[1] >= REACHED for run in paired]
-        first_goals[side] = []
-        for run in paired:  # NaN (never): one evaluation interval past the budget; evaluations start at one interval
-            goal = outcome(run)[0]
-            first_goals[side].append(goal if goal == goal else run["steps"] + run["evaluations"][0]["step"])
+        first_goals[side] = [first_goal_or_never(run) for run in paired]
         counts = transfer_counts(paired)
         lines.append(
             f"| {side} | {counts[0]} / {counts[1]} / {counts[2]} | {sum(ends[side])} | {counts[3]} | "

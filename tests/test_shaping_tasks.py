@@ -176,7 +176,7 @@ def test_the_generated_tasks_benchmark_writes_the_confusion_matrix_and_the_trans
     counts = [line.strip("| ").split(" | ")[1:] for line in summary[2:6]]
     assert sum(int(cell) for cells in counts for cell in cells) == len(kinds)  # one verdict per term
     false_helpful = "adverse or decoy terms called helpful or absorbed"
-    assert re.fullmatch(rf"Right: \d+ of {len(kinds)}; {false_helpful}: \d+\.", summary[7])
+    assert re.fullmatch(rf"Right: \d+ of {len(kinds)}; {false_helpful}: \d+ \(helpful \d+\)\.", summary[7])
     assert any(line.startswith("| discrete 1 | " + ", ".join(kinds) + " | ") for line in summary)
     totals = summary.index("| method | tasks | ends at the goal |")
     assert [line.rsplit(" | ", 1)[0] for line in summary[totals + 2 : totals + 5]] == [
@@ -184,7 +184,8 @@ def test_the_generated_tasks_benchmark_writes_the_confusion_matrix_and_the_trans
         "| sac | 1",
         "| oracle | 1",
     ]
-    assert summary[-1].startswith("Transfer: an auxiliary policy reached the goal on ")
+    assert summary[-3].startswith("Transfer: an auxiliary policy reached the goal on ")
+    assert summary[-1].startswith("First goal against the oracle single term, on 1 tasks: MRF's mean ")
     runs = sorted(path.name for path in (tmp_path / "runs").iterdir())
     assert runs == [
         "mrf_discrete_1.json",
@@ -206,7 +207,8 @@ def test_the_generated_tasks_benchmark_writes_the_confusion_matrix_and_the_trans
     assert (tmp_path / "versions.txt").read_text() == versions
 
 
-def test_the_paired_comparison_counts_each_side_on_the_shared_tasks_and_tests_the_difference():
+def benchmark_script():
+    """benchmarks/shaping_tasks.py as a module (it is a script, not a package)."""
     import importlib.util
     from pathlib import Path
 
@@ -214,13 +216,19 @@ def test_the_paired_comparison_counts_each_side_on_the_shared_tasks_and_tests_th
     spec = importlib.util.spec_from_file_location("shaping_tasks_benchmark", path)
     benchmark = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(benchmark)
+    return benchmark
 
-    def run(task_seed: int, auxiliary: list[float], target: list[float]) -> dict:
-        pairs = enumerate(zip(auxiliary, target, strict=True))
-        evaluations = [{"step": 1000 * (i + 1), "term_0": aux, "target": tgt} for i, (aux, tgt) in pairs]
-        return {"method": "mrf", "actions": "box", "task_seed": task_seed, "steps": 10_000, "names": ["term_0"],
-                "evaluations": evaluations}  # fmt: skip
 
+def stored_run(task_seed: int, auxiliary: list[float], target: list[float], method: str = "mrf") -> dict:
+    """A run as the script stores it: one evaluation per 1000 steps of a 10k budget, of one auxiliary and pi_o."""
+    pairs = enumerate(zip(auxiliary, target, strict=True))
+    evaluations = [{"step": 1000 * (i + 1), "term_0": aux, "target": tgt} for i, (aux, tgt) in pairs]
+    return {"method": method, "actions": "box", "task_seed": task_seed, "steps": 10_000, "names": ["term_0"],
+            "evaluations": evaluations, "term": 0, "kinds": ["helpful"]}  # fmt: skip
+
+
+def test_the_paired_comparison_counts_each_side_on_the_shared_tasks_and_tests_the_difference():
+    benchmark, run = benchmark_script(), stored_run
     ours = [run(0, [99, 99, 99], [-10, 99, 99]), run(1, [99, 99, 99], [-10, -10, 99]), run(2, [-10] * 3, [-10] * 3)]
     theirs = [run(0, [99, 99, 99], [-10, -10, -10]), run(1, [-10, 99, 99], [-10, -10, 99]), run(7, [99] * 3, [99] * 3)]
     lines = benchmark.paired_comparison(ours, theirs).splitlines()
@@ -229,3 +237,32 @@ def test_the_paired_comparison_counts_each_side_on_the_shared_tasks_and_tests_th
     assert lines[4] == "| this | 2 / 2 / 2 | 2 | 2 | 2500 |"
     assert lines[5] == "| other | 2 / 1 / 1 | 1 | 1 | 7000 |"
     assert lines[7].startswith("Ends at the goal on one side only: this 1, the other 0 (sign test p = 1.00). ")
+
+
+def test_mrf_is_later_than_the_oracle_only_where_the_bootstrap_ci_of_the_paired_difference_lies_above_zero():
+    benchmark = benchmark_script()
+
+    def tasks(mrf_first_goals: list[int], oracle_first_goals: list[int]) -> dict:
+        def reaching_at(step: int, method: str, seed: int) -> dict:  # 0: never within the three evaluations
+            return stored_run(
+                seed, [-10] * 3, [99 if step and 1000 * (i + 1) >= step else -10 for i in range(3)], method
+            )
+
+        return {
+            ("box", seed): {"mrf": reaching_at(ours, "mrf", seed), "oracle": [reaching_at(theirs, "oracle", seed)]}
+            for seed, (ours, theirs) in enumerate(zip(mrf_first_goals, oracle_first_goals, strict=True))
+        }
+
+    # MRF 1000 steps later on every task: the CI is the single point +1000
+    later = benchmark.oracle_comparison(tasks([2000] * 5, [1000] * 5))
+    assert later == (
+        "First goal against the oracle single term, on 5 tasks: MRF's mean 2000, the oracle's 1000; MRF minus the "
+        "oracle +1000 [+1000, +1000] (95% bootstrap CI, 2000 resamples): later than the oracle."
+    )
+    # later on one task, sooner on another: the CI spans 0; never counts as the budget plus one evaluation (11k)
+    mixed = benchmark.oracle_comparison(tasks([3000, 1000, 0], [1000, 3000, 0]))
+    assert mixed.startswith(
+        "First goal against the oracle single term, on 3 tasks: MRF's mean 5000, the oracle's 5000;"
+    )
+    assert mixed.endswith(": not later than the oracle.")
+    assert benchmark.oracle_comparison({("box", 0): {"mrf": stored_run(0, [99] * 3, [99] * 3), "oracle": []}}) == ""
