@@ -149,7 +149,9 @@ Pendulum-v1:
 
 # Shaping: speed (the swing's energy: its own policy reaches the goal) and approach (the distance trap).
 # As MountainCarContinuousShaped-v1 above, 2e4 steps. With the old default (with the evaluated guide), 10 seeds: 90
-# or more on 10/10; with this default (without it) 9/10 (docs/results.md). In the paper's form (transfer: 'paper')
+# or more on 10/10; without it, with mid-episode takeovers, 9/10; with whole-episode turns (the default since dadcb0f)
+# 2/10: about 20 episodes leave the speed policy one or two (docs/results.md, "Frozen for confirmation"). In the
+# paper's form (transfer: 'paper')
 # pi_o did not follow the speed policy, which scored 93-98 while pi_o stayed at 0, unless kl_coef was 100
 # (docs/mrf.md).
 MountainCarContinuous-v0:
