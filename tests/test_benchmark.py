@@ -207,7 +207,8 @@ KEPT_WRAPPERS = {
         EMPTY,
     ],
     ("HungryThirsty-v0", "sac"): [EMPTY],
-    # summed shaping sums every term of MRF's entry: since e3d1702 it adds the entry's novelty term, where it has one
+    # summed shaping sums every term of MRF's entry: unlike at e3d1702 (changed in f79c15b), with the entry's novelty
+    # term where it has one
     ("HungryThirsty-v0", "sac_rs"): [{NOVELTY: {"beta": 1.0}}, SUMMED, EMPTY],
     ("MountainCarContinuousShaped-v1", "sac_rs"): [{NOVELTY: {"beta": 1.0, "bin_size": [0.1, 0.01]}}, SUMMED],
     ("MountainCarContinuous-v0", "sac_rs"): ["sb3_mrf.shaping_sets.MountainCarContinuousShaping", SUMMED],
